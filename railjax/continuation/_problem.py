@@ -1,0 +1,92 @@
+"""Continuation problems: a residual `G(u, p) = 0` with one scalar parameter `p`.
+
+The predictor-corrector core only needs `residual`. Equilibria, limit cycles (shooting) and
+extended systems all plug in by subclassing `AbstractContinuationProblem`.
+"""
+
+import abc
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .._custom_types import Array, Lens, Params, VectorField
+from .._misc import as_param
+
+
+def get_param(params: Params, where: Lens) -> Array:
+    """Read the continuation parameter selected by the lens `where`."""
+    return where(params)
+
+
+def set_param(params: Params, where: Lens, value) -> Params:
+    """Return `params` with the leaf selected by `where` replaced by `value` (as a float array)."""
+    return eqx.tree_at(where, params, jnp.asarray(value, dtype=float))
+
+
+def check_lens(params: Params, where: Lens) -> Array:
+    """Validate that `where(params)` selects a real scalar leaf of `params`; return its value."""
+    try:
+        leaf = where(params)
+    except Exception as e:  # noqa: BLE001 - re-raised with context
+        raise ValueError(f"`where` could not be applied to `params`: {e!r}") from e
+    leaves = jax.tree_util.tree_leaves(params)
+    if not any(leaf is x for x in leaves):
+        raise ValueError(
+            "`where` must select a leaf of `params` (an array inside the PyTree), e.g. "
+            "`where=lambda p: p['mu']`; it returned something that is not one of its leaves."
+        )
+    arr = jnp.asarray(leaf)
+    if arr.shape != ():
+        raise ValueError(f"`where` must select a scalar leaf; it selected shape {arr.shape}.")
+    if not jnp.issubdtype(arr.dtype, jnp.floating):
+        raise ValueError(
+            f"`where` must select a floating-point scalar; it selected dtype {arr.dtype}. "
+            "Store continuation parameters as float64 arrays."
+        )
+    return as_param(arr)
+
+
+class AbstractContinuationProblem(eqx.Module):
+    """A system `G(u, p) = 0`, `G: R^m x R -> R^m`, to be followed in `(u, p)`.
+
+    Subclasses implement `residual`. `observe` returns per-point data stored on the branch
+    (eigenvalues, Floquet multipliers, amplitudes); it receives the Jacobian `G_u` computed
+    for the tangent so that spectra cost no extra differentiation.
+    """
+
+    @abc.abstractmethod
+    def residual(self, u: Array, p: Array) -> Array:
+        """`G(u, p)`, same shape as `u`."""
+
+    def observe(self, u: Array, p: Array, jac_u: Array):
+        """Per-point data (a PyTree of arrays) stored along the branch. Default: nothing."""
+        del u, p, jac_u
+        return {}
+
+
+class EquilibriumProblem(AbstractContinuationProblem):
+    """Equilibria of an autonomous vector field `f(t, y, params)` in the parameter `where(params)`.
+
+    **Arguments:**
+
+    - `vector_field`: `f(t, y, params) -> dy/dt` in diffrax's form; `t` is ignored.
+    - `params`: any PyTree of float64 arrays.
+    - `where`: a lens selecting the scalar continuation parameter, as in `eqx.tree_at`.
+    """
+
+    vector_field: VectorField = eqx.field(static=True)
+    params: Params
+    where: Lens = eqx.field(static=True)
+
+    def params_at(self, p):
+        return set_param(self.params, self.where, p)
+
+    def residual(self, u, p):
+        return self.vector_field(jnp.zeros((), dtype=u.dtype), u, self.params_at(p))
+
+    def observe(self, u, p, jac_u):
+        ev = jnp.linalg.eigvals(jac_u)
+        # Sort by decreasing real part so column 0 is the leading eigenvalue.
+        ev = ev[jnp.argsort(-ev.real)]
+        return {"eigenvalues": ev}
