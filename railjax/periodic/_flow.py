@@ -1,0 +1,232 @@
+"""`Flow`: the one place in railjax that integrates an ODE (the only `diffeqsolve` call site)."""
+
+from collections.abc import Callable
+
+import diffrax as dfx
+import equinox as eqx
+import jax.numpy as jnp
+import optimistix as optx
+
+from .._custom_types import Array, Params, VectorField
+from .._misc import is_tracer
+from ._root_finder import implicit_solver
+
+
+def _default_solver() -> dfx.AbstractSolver:
+    return implicit_solver(dfx.Kvaerno5)
+
+
+class Flow(eqx.Module):
+    """How to integrate `dy/dt = f(t, y, params)`: solver, tolerances, step budget, adjoint.
+
+    Every integration in railjax (time simulation, shooting, monodromy matrices, Poincare
+    crossings) goes through one `Flow`, so solver, tolerances and `max_steps` change in one
+    place. All methods are pure and work under `jax.jit`, `jax.vmap` and `jax.jacfwd`; none
+    raises inside a traced program. Failures (step budget exhausted, non-finite state) are
+    reported as `diffrax.RESULTS` in the returned `diffrax.Solution`, or as NaN in the
+    plain-array methods, so downstream checks always see them.
+
+    **Arguments:**
+
+    - `solver`: a diffrax solver. The default is `Kvaerno5` (5th-order ESDIRK, L-stable)
+        with the fixed stage root finder `StageChord` (see `implicit_solver`): railway
+        models have stiff modes (contact, series spring-dampers, bump stops) and with the
+        fixed root finder it costs about the same number of steps as `Tsit5` on
+        non-stiff problems (benchmarks/flow_solvers.py). For small non-stiff systems
+        `diffrax.Tsit5()` or `diffrax.Dopri8()` are cheaper per step and compile faster.
+    - `rtol`, `atol`: tolerances of the default `PIDController`; also used by implicit
+        solvers' stage iterations.
+    - `max_steps`: step budget per integration. With the default `ForwardMode` adjoint it
+        costs no memory, so it can be generous.
+    - `adjoint`: default `diffrax.ForwardMode()`, so that `jax.jvp`, `jax.linearize` and
+        `jax.jacfwd` (Newton on shooting residuals, monodromy matrices) work through the
+        solve. Use `diffrax.RecursiveCheckpointAdjoint()` for `jax.grad` of a plain
+        simulation loss (no root find), `diffrax.DirectAdjoint()` for reverse mode through
+        shooting.
+    - `dt0`: initial step; `None` lets diffrax choose it (needs an adaptive controller).
+    - `stepsize_controller`: overrides the `PIDController(rtol, atol)` built from
+        `rtol`/`atol` when given.
+
+    !!! warning
+
+        Explicit solvers on stiff problems do not fail, they just take stability-limited
+        steps: a fast mode with rate 1000 makes `Tsit5` take thousands of steps per unit
+        time and may exhaust `max_steps`. Implicit solvers without the fixed root finder
+        (e.g. `diffrax.Kvaerno5()` with its default `VeryChord`) reject most steps with
+        diffrax 0.7.2 / optimistix 0.1.0 (optimistix issue 221).
+
+    !!! example
+
+        ```python
+        flow = rj.Flow()                                   # Kvaerno5, rtol 1e-8
+        flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)  # non-stiff, tighter
+        y1 = flow.flow(f, y0, params, 10.0)                # y(10)
+        sol = flow.trajectory(f, y0, params, jnp.linspace(0, 10, 101))
+        sol.ys, Flow.step_counts(sol)
+        ```
+    """
+
+    solver: dfx.AbstractSolver = eqx.field(default_factory=_default_solver)
+    rtol: float = 1e-8
+    atol: float = 1e-10
+    max_steps: int = 100_000
+    adjoint: dfx.AbstractAdjoint = dfx.ForwardMode()
+    dt0: float | None = None
+    stepsize_controller: dfx.AbstractStepSizeController | None = None
+
+    def __check_init__(self):
+        if self.stepsize_controller is None and not (self.rtol > 0 and self.atol > 0):
+            raise ValueError(f"Flow needs rtol > 0 and atol > 0, got {self.rtol}, {self.atol}.")
+        if self.max_steps < 1:
+            raise ValueError(f"Flow needs max_steps >= 1, got {self.max_steps}.")
+
+    def controller(self) -> dfx.AbstractStepSizeController:
+        if self.stepsize_controller is not None:
+            return self.stepsize_controller
+        return dfx.PIDController(rtol=self.rtol, atol=self.atol)
+
+    def solve(
+        self,
+        f: VectorField,
+        y0: Array,
+        params: Params,
+        t0,
+        t1,
+        *,
+        saveat: dfx.SaveAt = dfx.SaveAt(t1=True),
+        event: dfx.Event | None = None,
+    ) -> dfx.Solution:
+        """Integrate from `t0` to `t1`; the raw `diffrax.Solution` (never throws).
+
+        **Arguments:**
+
+        - `f`: vector field `f(t, y, params)`.
+        - `y0`: initial state, a float64 array.
+        - `params`: any PyTree, passed to `f` as `args`.
+        - `t0`, `t1`: start and end times (may be traced; `t1` may be differentiated).
+        - `saveat`: what to save, as in diffrax.
+        - `event`: an optional `diffrax.Event` that ends the solve early.
+
+        **Returns:**
+
+        A `diffrax.Solution`. `sol.result` is `diffrax.RESULTS.successful`,
+        `max_steps_reached` or another failure; `sol.stats` holds `num_steps`,
+        `num_accepted_steps` and `num_rejected_steps`.
+        """
+        return dfx.diffeqsolve(
+            dfx.ODETerm(f),
+            self.solver,
+            t0,
+            t1,
+            self.dt0,
+            y0,
+            args=params,
+            saveat=saveat,
+            stepsize_controller=self.controller(),
+            adjoint=self.adjoint,
+            max_steps=self.max_steps,
+            event=event,
+            throw=False,
+        )
+
+    def flow(self, f: VectorField, y0: Array, params: Params, t1, *, t0=0.0) -> Array:
+        """The flow map `phi(t1 - t0, y0)`: the state at `t1` starting from `y0` at `t0`.
+
+        Differentiable in `y0`, `params` and `t1` by forward mode (`jax.jacfwd` gives the
+        sensitivity matrix `dy(t1)/dy0` of the variational equations, eq. (5) of the seed).
+
+        **Returns:**
+
+        `y(t1)`, or all-NaN if the integration failed (for example `max_steps` reached),
+        so that a failure can never pass for a number.
+        """
+        sol = self.solve(f, y0, params, t0, t1)
+        ok = sol.result == dfx.RESULTS.successful
+        y1 = sol.ys[-1]
+        return jnp.where(ok, y1, jnp.nan)
+
+    def trajectory(self, f: VectorField, y0: Array, params: Params, ts: Array) -> dfx.Solution:
+        """Integrate from `ts[0]` to `ts[-1]`, saving the state at every time in `ts`.
+
+        **Returns:**
+
+        A `diffrax.Solution` with `sol.ts == ts` and `sol.ys` of shape `(len(ts), n)`.
+        Check `sol.result` (or call `Flow.check(sol)` outside `jit`): on failure the entries
+        past the failure are `inf`.
+        """
+        ts = jnp.asarray(ts, dtype=float)
+        return self.solve(f, y0, params, ts[0], ts[-1], saveat=dfx.SaveAt(ts=ts))
+
+    def dense(self, f: VectorField, y0: Array, params: Params, t1, *, t0=0.0) -> dfx.Solution:
+        """Integrate with dense output: `sol.evaluate(t)` interpolates anywhere in `[t0, t1]`."""
+        return self.solve(f, y0, params, t0, t1, saveat=dfx.SaveAt(t1=True, dense=True))
+
+    def crossing(
+        self,
+        f: VectorField,
+        y0: Array,
+        params: Params,
+        cond_fn: Callable[[Array], Array],
+        t_max,
+        *,
+        direction: int = 0,
+        t0=0.0,
+    ) -> dfx.Solution:
+        """Integrate until the scalar `cond_fn(y)` changes sign (a Poincare section crossing).
+
+        The crossing time is refined with Newton's method on the dense interpolant, so it is
+        accurate to the integration tolerance.
+
+        **Arguments:**
+
+        - `cond_fn`: `y -> scalar`, zero on the section.
+        - `t_max`: give up at this time.
+        - `direction`: `+1` for crossings with `cond_fn` increasing (`<= 0` to `> 0`), `-1`
+            decreasing (`> 0` to `<= 0`), `0` either way.
+
+        **Returns:**
+
+        A `diffrax.Solution` saved at the end: `sol.ts[-1]` is the crossing time,
+        `sol.ys[-1]` the state there. `sol.event_mask` is `True` iff the section was crossed
+        before `t_max`.
+
+        !!! warning
+
+            A solve that *starts* on the section (`cond_fn(y0) == 0`) reports a crossing
+            after the first step (at t ~ 1e-17) for `direction=+1`: diffrax counts `0 -> >0`
+            as an up-crossing. Step off the section first, or search for the opposite
+            crossing first (as `first_return` does).
+        """
+        if direction not in (-1, 0, 1):
+            raise ValueError(f"`direction` must be -1, 0 or +1, got {direction!r}.")
+        event_direction = {-1: False, 0: None, 1: True}[direction]
+        root_finder = optx.Newton(rtol=self.rtol, atol=self.atol)
+        event = dfx.Event(
+            lambda t, y, args, **kw: cond_fn(y), root_finder=root_finder,
+            direction=event_direction,
+        )
+        return self.solve(f, y0, params, t0, t_max, event=event)
+
+    @staticmethod
+    def step_counts(sol: dfx.Solution) -> dict[str, Array]:
+        """`{"num_steps", "num_accepted", "num_rejected"}` of a `diffrax.Solution`."""
+        return {
+            "num_steps": sol.stats["num_steps"],
+            "num_accepted": sol.stats["num_accepted_steps"],
+            "num_rejected": sol.stats["num_rejected_steps"],
+        }
+
+    @staticmethod
+    def check(sol: dfx.Solution, what: str = "integration") -> dfx.Solution:
+        """Raise `RuntimeError` with diffrax's message if a concrete `sol` failed.
+
+        Host-side only: under `jit` (traced `sol.result`) it returns `sol` unchanged, so it
+        adds no host callback to compiled programs.
+        """
+        result = sol.result
+        if is_tracer(result._value):
+            return sol
+        if result != dfx.RESULTS.successful:
+            steps = int(sol.stats["num_steps"])
+            raise RuntimeError(f"{what} failed after {steps} steps: {dfx.RESULTS[result]}")
+        return sol
