@@ -1,0 +1,59 @@
+"""Wheel-rail contact: profiles, rigid contact geometry tables, equivalent conicity, creep forces.
+
+Pure JAX, float64, differentiable; independent of the continuation core.
+
+API summary (stable; the vehicle models code against it)
+--------------------------------------------------------
+
+Conventions. Track frame: x forward, Y to the left, Z up. A wheelset lateral shift `y > 0`
+moves the wheelset to the LEFT, so for a normal (positively coned) profile pair
+`r_left > r_right` and `delta_r = r_left - r_right > 0`. `roll > 0` lifts the left wheel.
+Each profile lives in its own side-local frame: lateral coordinate positive OUTWARDS (towards
+the field side, away from the track centre line), z positive UP, metres. A wheel profile has
+z = 0 and y = 0 at its tape circle (flange at y < 0), so its rolling radius at profile point u
+is `r0 - z(u)`. A rail profile has its head centre at y = 0 and its crown at z = 0 (the
+inclination is already applied by `uic60(inclination=...)`). Contact angles are positive when
+the contact normal leans towards the track centre (as on a positively coned tread), the same
+sign convention on both sides.
+
+Profiles:
+
+- `Profile.from_points(y, z, *, kind="wheel"|"rail")` -> `Profile` (C2 cubic spline z(y)).
+- `s1002()` -> `Profile` (EN 13715 S1002 wheel); `uic60(inclination=1/40)` -> `Profile`.
+- `profile(u)` -> z, `profile.slope(u)`, `profile.curvature(u)`.
+
+Contact geometry (`AbstractContactGeometry`, all with `__call__(y) -> ContactState`):
+
+- `contact_geometry(wheel, rail, *, gauge=1.435, flange_back=1.360, r0=0.46, y=None,
+  smoothing=2e-4, normal_load=..., young=..., poisson_ratio=...)` -> `ContactTable`.
+  `wheel`, `rail`, `r0` may each be a pair `(left, right)`.
+- `ConicalProfile(conicity, r0, half_gauge=0.75, ...)`: analytic, same interface.
+- `ContactState` fields: `left`, `right` (each a `ContactPoint`), `delta_r`, `roll`, `z`
+  (vertical displacement of the wheelset, m).
+- `ContactPoint` fields: `r` (rolling radius, m), `angle` (contact angle, rad),
+  `y_wheel`, `y_rail` (contact point in the wheel / rail profile coordinate, m),
+  `curvature_wheel`, `curvature_rail` (lateral profile curvatures, 1/m),
+  `a`, `b` (Hertz semi-axes, rolling / lateral direction, m, at `table.normal_load`;
+  scale with `(N / normal_load) ** (1/3)`), `c11`, `c22`, `c23`, `c33` (Kalker).
+- `hertz_coefficients(theta) -> (m, n)`, `hertz_semi_axes(...)`.
+
+Equivalent conicity (EN 15302):
+
+- `equivalent_conicity(y, delta_r, amplitude, method=KinematicIntegration(), *, r0=0.46,
+  contact_half_distance=0.75)` with strategies `KinematicIntegration()` (Annex B) and
+  `LinearRegression()` (Annex C); `table_conicity(table, amplitude, method=...)`.
+
+Creep forces (`AbstractCreepLaw`: `LinearKalker`, `VermeulenJohnson`, `ShenHedrickElkins`,
+`Polach`):
+
+- `law(creep_x, creep_y, spin, normal_load, a, b, shear_modulus, poisson_ratio, friction)`
+  -> `CreepForce(fx, fy, mz)`: forces on the WHEEL from the rail, Kalker's sign convention
+  (`fx = -G a b C11 creep_x` in the linear limit); creepages are (wheel - rail velocity) /
+  rolling speed, spin in 1/m.
+- `kalker_coefficients(a_over_b, poisson_ratio) -> (c11, c22, c23, c33)`.
+
+Flange contact: `FlangeContact(stiffness, clearance, smoothing)(y) -> lateral force` (N,
+restoring, smoothed dead band).
+
+Plot: `plot_contact_geometry(ax, table, ...)` (matplotlib imported lazily).
+"""
