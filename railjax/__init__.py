@@ -3,9 +3,17 @@
 from . import contact as contact
 from ._misc import check_float64 as check_float64
 from ._results import RESULTS as RESULTS
-from .continuation._problem import (
+from .continuation import (
+    PALC as PALC,
     AbstractContinuationProblem as AbstractContinuationProblem,
+    EquilibriumBranch as EquilibriumBranch,
     EquilibriumProblem as EquilibriumProblem,
+    NewtonCountStepSize as NewtonCountStepSize,
+    SpecialPoint as SpecialPoint,
+    continuation as continuation,
+    continuation_scan as continuation_scan,
+    continue_equilibria as continue_equilibria,
+    continue_equilibria_scan as continue_equilibria_scan,
 )
 
 __version__ = "0.1.0"

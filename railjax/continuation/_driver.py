@@ -1,0 +1,186 @@
+"""The two drivers around one compiled PALC step.
+
+`continuation` is a Python loop (progress, callbacks, early stop, Ctrl-C keeps the points so
+far); `continuation_scan` runs the same step inside `lax.while_loop` so that `jax.vmap` over a
+parameter gives a batch of whole branches. Both return a `RawBranch` with buffers of length
+`max_steps + 1`, NaN-padded past `num_points`, so everything downstream compiles once per
+`max_steps`, whatever length the branch turns out to have.
+"""
+
+import sys
+from collections.abc import Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._custom_types import Array, Float, Int, PyTree
+from .._results import RESULTS
+from ._palc import PALC, ContinuationState
+from ._problem import AbstractContinuationProblem
+
+
+class RawBranch(eqx.Module):
+    """The points of a branch as the drivers record them (NaN past `num_points`)."""
+
+    u: Float[Array, "N m"]
+    p: Float[Array, " N"]
+    tau: Float[Array, "N m+1"]
+    observed: PyTree
+    tests: Float[Array, "N 2"]
+    num_newton: Int[Array, " N"]
+    ds: Float[Array, " N"]
+    num_points: Int[Array, ""]
+    num_steps: Int[Array, ""]
+    result: RESULTS
+
+
+def _record(state: ContinuationState):
+    return (state.u, state.p, state.tau, state.observed, state.tests, state.num_newton, state.ds)
+
+
+def _empty_buffers(state: ContinuationState, size: int):
+    def buf(x):
+        x = jnp.asarray(x)
+        fill = jnp.nan if jnp.issubdtype(x.dtype, jnp.inexact) else -1
+        return jnp.full((size,) + x.shape, fill, dtype=x.dtype)
+
+    return jax.tree_util.tree_map(buf, _record(state))
+
+
+def _write(buffers, index, state):
+    # Out-of-range indices are dropped, which is how a rejected step writes nothing.
+    return jax.tree_util.tree_map(
+        lambda b, x: b.at[index].set(x, mode="drop"), buffers, _record(state)
+    )
+
+
+def _raw(buffers, num_points, num_steps, result) -> RawBranch:
+    u, p, tau, observed, tests, num_newton, ds = buffers
+    return RawBranch(u, p, tau, observed, tests, num_newton, ds, num_points, num_steps, result)
+
+
+@eqx.filter_jit
+def _init(problem, alg: PALC, u0, p0, direction):
+    return alg.init(problem, u0, p0, direction)
+
+
+@eqx.filter_jit
+def _step(problem, alg: PALC, state, p_span, max_steps: int):
+    return alg.step(problem, state, p_span, max_steps)
+
+
+def _progress_printer(enabled):
+    if not enabled:
+        return None
+    try:
+        from tqdm.auto import tqdm
+
+        return tqdm(desc="continuation", unit="pt", leave=False)
+    except ImportError:  # pragma: no cover - tqdm is optional
+        return None
+
+
+def continuation(
+    problem: AbstractContinuationProblem,
+    alg: PALC,
+    u0: Array,
+    p0: Array,
+    *,
+    p_span: Array,
+    max_steps: int = 200,
+    direction: int = 1,
+    callback: Callable | None = None,
+    progress: bool = False,
+) -> RawBranch:
+    """Follow a branch with a Python loop around one compiled step.
+
+    **Arguments:**
+
+    - `problem`, `alg`: the continuation problem and algorithm (`PALC`).
+    - `u0`, `p0`: a point near the branch; `u0` is corrected at fixed `p0` first.
+    - `p_span`: `(p_min, p_max)`; the run stops at the first point outside.
+    - `max_steps`: the number of attempted steps (accepted or not).
+    - `direction`: `+1` starts towards increasing `p`, `-1` towards decreasing `p`.
+    - `callback`: `callback(state) -> bool | None`, called after every step with the
+      `ContinuationState`; returning `True` stops the run (`RESULTS.early_stop`).
+    - `progress`: show a progress bar (tqdm, if installed) on standard error.
+
+    **Returns:** a `RawBranch`. Interrupting with Ctrl-C returns what was computed so far,
+    with `RESULTS.early_stop`.
+    """
+    dtype = jnp.asarray(u0).dtype
+    p_span = jnp.asarray(p_span, dtype=dtype)
+    state = _init(problem, alg, u0, p0, jnp.asarray(direction, dtype=dtype))
+    size = max_steps + 1
+    records = [jax.tree_util.tree_map(np.asarray, _record(state))] if bool(state.accepted) else []
+    result = state.result
+    bar = _progress_printer(progress)
+    try:
+        while not bool(state.done):
+            state = _step(problem, alg, state, p_span, max_steps)
+            if bool(state.accepted):
+                records.append(jax.tree_util.tree_map(np.asarray, _record(state)))
+                if bar is not None:
+                    bar.update(1)
+                    bar.set_postfix(p=f"{float(state.p):.6g}", ds=f"{float(state.ds):.3g}")
+            result = state.result
+            if callback is not None and callback(state):
+                result = RESULTS.early_stop
+                break
+    except KeyboardInterrupt:
+        print(
+            f"continuation interrupted after {len(records)} points; returning them",
+            file=sys.stderr,
+        )
+        result = RESULTS.early_stop
+    finally:
+        if bar is not None:
+            bar.close()
+    num_points = len(records)
+    template = jax.tree_util.tree_map(np.asarray, _empty_buffers(state, size))
+    if num_points:
+        stacked = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *records)
+        buffers = jax.tree_util.tree_map(
+            lambda b, s: np.concatenate([s, b[num_points:]], axis=0), template, stacked
+        )
+    else:
+        buffers = template
+    buffers = jax.tree_util.tree_map(jnp.asarray, buffers)
+    return _raw(buffers, jnp.asarray(num_points), state.num_steps, result)
+
+
+def continuation_scan(
+    problem: AbstractContinuationProblem,
+    alg: PALC,
+    u0: Array,
+    p0: Array,
+    *,
+    p_span: Array,
+    max_steps: int = 200,
+    direction: int = 1,
+) -> RawBranch:
+    """The traced driver: the same step in `lax.while_loop`, NaN-padded buffers.
+
+    Safe under `jax.jit` and `jax.vmap` (for example over a parameter inside `problem`).
+    """
+    dtype = jnp.asarray(u0).dtype
+    p_span = jnp.asarray(p_span, dtype=dtype)
+    state = alg.init(problem, u0, p0, jnp.asarray(direction, dtype=dtype))
+    buffers = _empty_buffers(state, max_steps + 1)
+    buffers = _write(buffers, jnp.where(state.accepted, 0, max_steps + 1), state)
+    n0 = jnp.where(state.accepted, 1, 0)
+
+    def cond(carry):
+        state, _, _ = carry
+        return ~state.done
+
+    def body(carry):
+        state, buffers, n = carry
+        state = alg.step(problem, state, p_span, max_steps)
+        buffers = _write(buffers, jnp.where(state.accepted, n, max_steps + 1), state)
+        return state, buffers, n + jnp.where(state.accepted, 1, 0)
+
+    state, buffers, n = jax.lax.while_loop(cond, body, (state, buffers, n0))
+    return _raw(buffers, n, state.num_steps, state.result)

@@ -1,0 +1,317 @@
+"""`continue_equilibria`: branches of equilibria with fold, Hopf and branch-point location."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._custom_types import Array, Lens, Params, VectorField
+from .._misc import check_finite_tree, check_float64
+from .._results import RESULTS
+from ._branch import BRANCH_POINT, FOLD, HOPF, EquilibriumBranch, SpecialPoints
+from ._driver import RawBranch, continuation, continuation_scan
+from ._hopf import first_lyapunov, locate_hopf
+from ._locate import locate_branch_point, locate_fold
+from ._palc import PALC
+from ._problem import EquilibriumProblem, check_lens
+
+_COMPLEX_TOL = 1e-8
+
+
+def _unstable_counts(ev):
+    scale = 1.0 + jnp.abs(ev)
+    pos = ev.real > 1e-12 * scale
+    cplx = jnp.abs(ev.imag) > _COMPLEX_TOL * scale
+    return jnp.sum(pos, axis=-1), jnp.sum(pos & cplx, axis=-1)
+
+
+def _crossing_pair(ev):
+    """Real part and index of the eigenvalue with `Im > 0` nearest the imaginary axis."""
+    cplx = ev.imag > _COMPLEX_TOL * (1.0 + jnp.abs(ev))
+    score = jnp.where(cplx, jnp.abs(ev.real), jnp.inf)
+    k = jnp.argmin(score)
+    return ev[k].real, k
+
+
+def _first_indices(mask, size):
+    (idx,) = jnp.nonzero(mask, size=size, fill_value=-1)
+    return idx
+
+
+def _interp(raw: RawBranch, i, t):
+    t = jnp.clip(jnp.where(jnp.isfinite(t), t, 0.5), 0.0, 1.0)
+    u = raw.u[i] + t * (raw.u[i + 1] - raw.u[i])
+    p = raw.p[i] + t * (raw.p[i + 1] - raw.p[i])
+    return u, p
+
+
+def _sign_change(a, b):
+    return (jnp.sign(a) * jnp.sign(b)) < 0
+
+
+def _locate_all(problem: EquilibriumProblem, alg: PALC, raw: RawBranch, max_special: int,
+                events: tuple) -> SpecialPoints:
+    """Detect sign changes of the test functions along `raw` and locate each special point."""
+    n = raw.u.shape[1]
+    npts = raw.u.shape[0]
+    i = jnp.arange(npts - 1)
+    pair = (i + 1) < raw.num_points
+    tau_p, det = raw.tests[:, 0], raw.tests[:, 1]
+    ev = raw.observed["eigenvalues"]
+    _, n_cplx = _unstable_counts(ev)
+    masks = {
+        FOLD: pair & _sign_change(tau_p[:-1], tau_p[1:]),
+        HOPF: pair & (n_cplx[:-1] != n_cplx[1:]),
+        BRANCH_POINT: pair & _sign_change(det[:-1], det[1:]),
+    }
+    names = {FOLD: "fold", HOPF: "hopf", BRANCH_POINT: "branch_point"}
+    slots = []
+    for kind in (FOLD, HOPF, BRANCH_POINT):
+        idx = _first_indices(masks[kind], max_special)
+        on = jnp.asarray(names[kind] in events)
+        slots.append((kind, idx, (idx >= 0) & on))
+
+    def nan_slot(kind, i0):
+        return (
+            jnp.full((), jnp.nan), jnp.full((n,), jnp.nan), jnp.full((), jnp.nan),
+            jnp.full((n,), jnp.nan + 0j), jnp.full((), jnp.nan), jnp.asarray(False),
+            jnp.full((), jnp.nan),
+        )
+
+    def do_fold(i0):
+        t = tau_p[i0] / (tau_p[i0] - tau_p[i0 + 1])
+        u0, p0 = _interp(raw, i0, t)
+        a = alg.jacobian(problem, u0, p0)[:, :n]
+        v0 = jnp.linalg.svd(a)[2][-1]
+        loc = locate_fold(problem, u0, p0, v0)
+        v = loc.extra / jnp.linalg.norm(loc.extra)
+        nan = jnp.full((), jnp.nan)
+        return loc.p, loc.u, nan, v + 0j, nan, loc.converged, loc.precision
+
+    def do_bp(i0):
+        t = det[i0] / (det[i0] - det[i0 + 1])
+        u0, p0 = _interp(raw, i0, t)
+        a = alg.jacobian(problem, u0, p0)[:, :n]
+        w0 = jnp.linalg.svd(a)[0][:, -1]
+        loc = locate_branch_point(problem, u0, p0, w0)
+        nan = jnp.full((), jnp.nan)
+        return loc.p, loc.u, nan, loc.extra + 0j, nan, loc.converged, loc.precision
+
+    def do_hopf(i0):
+        re0, _ = _crossing_pair(ev[i0])
+        re1, _ = _crossing_pair(ev[i0 + 1])
+        u0, p0 = _interp(raw, i0, re0 / (re0 - re1))
+        a = alg.jacobian(problem, u0, p0)[:, :n]
+        lam, vecs = jnp.linalg.eig(a)
+        _, k = _crossing_pair(lam)
+        loc = locate_hopf(problem, u0, p0, lam[k].imag, vecs[:, k])
+        omega = loc.extra[0]
+        q = loc.extra[1:n + 1] + 1j * loc.extra[n + 1:]
+        q = q / jnp.linalg.norm(q)
+        l1 = first_lyapunov(problem, loc.u, loc.p, omega, q)
+        return loc.p, loc.u, omega, q, l1, loc.converged, loc.precision
+
+    locators = {FOLD: do_fold, HOPF: do_hopf, BRANCH_POINT: do_bp}
+    out = []
+    for kind, idx, valid in slots:
+        fn = locators[kind]
+
+        def one(args, fn=fn, kind=kind):
+            i0, ok = args
+            i_safe = jnp.maximum(i0, 0)
+            return jax.lax.cond(ok, fn, lambda j: nan_slot(kind, j), i_safe)
+
+        res = jax.lax.map(one, (idx, valid))
+        out.append((kind, idx, valid, res))
+
+    def cat(k):
+        return jnp.concatenate([r[3][k] for r in out], axis=0)
+
+    return SpecialPoints(
+        kind=jnp.concatenate([jnp.full((max_special,), r[0]) for r in out]),
+        index=jnp.concatenate([r[1] for r in out]),
+        p=cat(0),
+        y=cat(1),
+        omega=cat(2),
+        eigenvector=cat(3),
+        lyapunov=cat(4),
+        valid=jnp.concatenate([r[2] for r in out]),
+        converged=cat(5),
+        precision=cat(6),
+    )
+
+
+def _finalize(problem, alg, raw: RawBranch, max_special: int, events: tuple):
+    ev = raw.observed["eigenvalues"]
+    n_unst, _ = _unstable_counts(ev)
+    valid = jnp.arange(raw.u.shape[0]) < raw.num_points
+    special = _locate_all(problem, alg, raw, max_special, events)
+    return EquilibriumBranch(
+        p=raw.p,
+        y=raw.u,
+        eigenvalues=ev,
+        stable=valid & (n_unst == 0),
+        n_unstable=jnp.where(valid, n_unst, -1),
+        tangent=raw.tau,
+        newton_iterations=raw.num_newton,
+        ds=raw.ds,
+        num_points=raw.num_points,
+        num_steps=raw.num_steps,
+        special=special,
+        result=raw.result,
+    )
+
+
+_finalize_jit = eqx.filter_jit(_finalize)
+
+
+def _validate(f, y0, params, where, p_span):
+    check_float64("continue_equilibria")
+    y0 = jnp.asarray(y0)
+    if y0.ndim != 1:
+        raise ValueError(f"y0 must be a 1-d state vector, got shape {y0.shape}")
+    if not jnp.issubdtype(y0.dtype, jnp.floating):
+        raise ValueError(f"y0 must be floating point, got dtype {y0.dtype}")
+    y0 = jnp.asarray(y0, dtype=float)
+    check_finite_tree(y0, "y0")
+    check_finite_tree(params, "params")
+    p0 = check_lens(params, where)
+    try:
+        out = jax.eval_shape(lambda: f(jnp.zeros(()), y0, params))
+    except Exception as e:  # noqa: BLE001 - re-raised with context
+        raise ValueError(f"the vector field failed on (t=0, y0, params): {e!r}") from e
+    if not hasattr(out, "shape") or out.shape != y0.shape:
+        raise ValueError(
+            f"the vector field must return an array of the state's shape {y0.shape}; "
+            f"it returned {getattr(out, 'shape', type(out))}"
+        )
+    if out.dtype != y0.dtype:
+        raise ValueError(
+            f"the vector field returned dtype {out.dtype} for a {y0.dtype} state; "
+            "return float64 (check for float32 constants or x64 being off)"
+        )
+    p_span = np.asarray(p_span, dtype=float)
+    if p_span.shape != (2,) or not np.all(np.isfinite(p_span)) or p_span[0] >= p_span[1]:
+        raise ValueError(f"p_span must be (p_min, p_max) with p_min < p_max, got {p_span}")
+    if not (p_span[0] <= float(p0) <= p_span[1]):
+        raise ValueError(f"the start parameter {float(p0)} lies outside p_span {tuple(p_span)}")
+    return y0, p0, jnp.asarray(p_span)
+
+
+def _default_alg(alg, ds, ds_max):
+    from ._stepsize import NewtonCountStepSize
+
+    if alg is not None:
+        return alg
+    return PALC(stepsize=NewtonCountStepSize(ds=ds, ds_min=1e-7 * ds, ds_max=ds_max))
+
+
+def continue_equilibria(
+    f: VectorField,
+    y0: Array,
+    params: Params,
+    where: Lens,
+    *,
+    p_span,
+    ds: float = 0.01,
+    ds_max: float = 0.1,
+    max_steps: int = 200,
+    direction: int = 1,
+    algorithm: PALC | None = None,
+    events=("fold", "hopf", "branch_point"),
+    max_special: int = 4,
+    callback=None,
+    progress: bool = False,
+    throw: bool = False,
+) -> EquilibriumBranch:
+    """Follow a branch of equilibria of `y' = f(t, y, params)` in the parameter `where(params)`.
+
+    The run starts at the value that `params` holds, corrects `y0` there, and continues by
+    pseudo-arclength (`PALC`) in `direction` until it leaves `p_span`, takes `max_steps`
+    steps, or a correction fails with the step at its minimum. Folds (`dp/ds` changes sign),
+    Hopf points (a complex pair crosses the imaginary axis) and simple branch points (the
+    bordered Jacobian's determinant changes sign) are detected and located on their extended
+    systems; Hopf points carry `omega`, the eigenvector and the first Lyapunov coefficient.
+
+    **Arguments:**
+
+    - `f`: the vector field `f(t, y, params)`; `t` is ignored.
+    - `y0`: a state near an equilibrium at the start parameter.
+    - `params`: a PyTree of float64 arrays.
+    - `where`: a lens selecting the scalar continuation parameter, `lambda p: p["mu"]`.
+    - `p_span`: `(p_min, p_max)`.
+    - `ds`, `ds_max`: initial and largest step (used when `algorithm` is not given).
+    - `max_steps`: the number of continuation steps attempted.
+    - `direction`: `+1` towards increasing `p` first, `-1` towards decreasing.
+    - `algorithm`: a `PALC` to set the corrector, step rule and arclength scaling.
+    - `events`: the special points to locate.
+    - `max_special`: slots per kind of special point.
+    - `callback`: `callback(state) -> bool | None` after every step; `True` stops.
+    - `progress`: show a progress bar.
+    - `throw`: raise `RuntimeError` if the run ended abnormally (minimum step, NaN).
+
+    **Returns:** an `EquilibriumBranch`.
+
+    **Raises:** `ValueError` for bad input (non-finite `y0` or `params`, a lens that does not
+    pick a scalar leaf, a vector field of the wrong shape or dtype, no equilibrium near `y0`).
+    """
+    y0, p0, p_span = _validate(f, y0, params, where, p_span)
+    alg = _default_alg(algorithm, ds, ds_max)
+    problem = EquilibriumProblem(f, params, where)
+    raw = continuation(
+        problem, alg, y0, p0, p_span=p_span, max_steps=max_steps, direction=direction,
+        callback=callback, progress=progress,
+    )
+    if int(raw.num_points) == 0:
+        res = np.max(np.abs(np.asarray(f(jnp.zeros(()), y0, params))))
+        raise ValueError(
+            f"no equilibrium found near y0 at {float(p0)!r}: Newton did not converge "
+            f"(|f(y0)|_max = {res:.3g}); start closer to an equilibrium"
+        )
+    branch = _finalize_jit(problem, alg, raw, max_special, tuple(events))
+    k = int(branch.num_points)
+    branch = _trim(branch, k)
+    if throw and branch.result in (RESULTS.min_step_reached, RESULTS.nonfinite):
+        raise RuntimeError(f"continuation ended abnormally: {branch.result}")
+    return branch
+
+
+def _trim(branch: EquilibriumBranch, k: int) -> EquilibriumBranch:
+    rows = ("p", "y", "eigenvalues", "stable", "n_unstable", "tangent", "newton_iterations",
+            "ds")
+    return eqx.tree_at(
+        lambda b: [getattr(b, r) for r in rows], branch,
+        [getattr(branch, r)[:k] for r in rows],
+    )
+
+
+def continue_equilibria_scan(
+    f: VectorField,
+    y0: Array,
+    params: Params,
+    where: Lens,
+    *,
+    p_span,
+    ds: float = 0.01,
+    ds_max: float = 0.1,
+    max_steps: int = 200,
+    direction: int = 1,
+    algorithm: PALC | None = None,
+    events=("fold", "hopf", "branch_point"),
+    max_special: int = 4,
+) -> EquilibriumBranch:
+    """The traced twin of `continue_equilibria`, for `jax.jit` and `jax.vmap`.
+
+    Same arguments (no callback, progress or input checks on traced values); the arrays have
+    `max_steps + 1` rows, NaN past `num_points`. Use it to vmap whole branches over a
+    parameter: `jax.vmap(lambda k: continue_equilibria_scan(f, y0, set(params, k), ...))`.
+    """
+    alg = _default_alg(algorithm, ds, ds_max)
+    problem = EquilibriumProblem(f, params, where)
+    y0 = jnp.asarray(y0, dtype=float)
+    p0 = jnp.asarray(where(params), dtype=float)
+    raw = continuation_scan(
+        problem, alg, y0, p0, p_span=jnp.asarray(p_span, dtype=float), max_steps=max_steps,
+        direction=direction,
+    )
+    return _finalize(problem, alg, raw, max_special, tuple(events))

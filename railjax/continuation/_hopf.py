@@ -1,0 +1,123 @@
+"""Hopf points of equilibria: the standard extended system and the first Lyapunov coefficient.
+
+For `y' = G(y, p)` a Hopf point has a pair of eigenvalues `+-i omega` of `A = G_y`. With
+`q = q_r + i q_i`, the system in `(u, p, omega, q_r, q_i)` (size `3m + 2`) is
+
+    G(u, p) = 0,  A q_r + omega q_i = 0,  A q_i - omega q_r = 0,  c.q_r = 1,  c.q_i = 0,
+
+which is regular at a generic Hopf point (Griewank and Reddien 1983; Seydel 2010, sec. 5.6.2).
+The first Lyapunov coefficient follows Kuznetsov (2004, eq. 3.20 and sec. 10.2.2):
+
+    l1 = Re[ p^H C(q, q, qbar) - 2 p^H B(q, A^{-1} B(q, qbar))
+             + p^H B(qbar, (2 i omega - A)^{-1} B(q, q)) ] / (2 omega),
+
+with `A q = i omega q`, `A^T p = -i omega p`, `p^H q = 1`, `q^H q = 1`, and `B`, `C` the second
+and third derivatives of `G`. `l1 < 0`: supercritical (a stable cycle is born); `l1 > 0`:
+subcritical (an unstable cycle, the railway case of a nonlinear critical speed below the
+linear one). For `z' = (mu + i omega) z + c1 z |z|^2`, `l1 = Re(c1) / omega`.
+
+??? cite "References"
+
+    ```bibtex
+    @book{kuznetsov2004,
+      author = {Kuznetsov, Yu. A.}, title = {Elements of Applied Bifurcation Theory},
+      publisher = {Springer}, edition = {3}, year = {2004}}
+    @article{griewank1983,
+      author = {Griewank, A. and Reddien, G.},
+      title = {The calculation of {H}opf points by a direct method},
+      journal = {IMA J. Numer. Anal.}, volume = {3}, pages = {295--303}, year = {1983}}
+    ```
+"""
+
+import itertools
+
+import jax
+import jax.numpy as jnp
+import optimistix as optx
+
+from ._locate import Located, _jvp_u, _solve
+from ._problem import AbstractContinuationProblem
+
+
+def normalise_eigenvector(q):
+    """Scale `q` to unit norm with `Re q . Im q = 0` and `|Re q| >= |Im q|`."""
+    q = q / jnp.linalg.norm(q)
+    # Rotate the phase so that real and imaginary parts are orthogonal (Re(q^T q) >= 0 real).
+    s = jnp.sum(q * q)
+    q = q * jnp.exp(-0.5j * jnp.angle(s))
+    return q
+
+
+def locate_hopf(problem: AbstractContinuationProblem, u0, p0, omega0, q0, *,
+                newton=optx.Newton(rtol=1e-12, atol=1e-12), max_steps: int = 40) -> Located:
+    """Solve the Hopf system; `Located.extra` is `(omega, q_r, q_i)` packed as a vector."""
+    m = u0.shape[0]
+    q0 = normalise_eigenvector(q0)
+    qr0, qi0 = q0.real, q0.imag
+    c = qr0 / jnp.dot(qr0, qr0)
+
+    def fn(z, args):
+        u, p, om = z[:m], z[m], z[m + 1]
+        qr, qi = z[m + 2:2 * m + 2], z[2 * m + 2:]
+        aqr = _jvp_u(problem, u, p, qr)
+        aqi = _jvp_u(problem, u, p, qi)
+        return jnp.concatenate(
+            [
+                problem.residual(u, p),
+                aqr + om * qi,
+                aqi - om * qr,
+                (jnp.dot(c, qr) - 1.0)[None],
+                jnp.dot(c, qi)[None],
+            ]
+        )
+
+    z0 = jnp.concatenate([u0, p0[None], jnp.abs(omega0)[None], qr0 / jnp.dot(c, qr0),
+                          qi0 / jnp.dot(c, qr0)])
+    z, ok, res = _solve(fn, z0, newton, max_steps)
+    ok = ok & (jnp.abs(z[m + 1]) > 1e-10)  # omega -> 0 is a Bogdanov-Takens point, not Hopf
+    return Located(u=z[:m], p=z[m], extra=z[m + 1:], converged=ok, precision=res)
+
+
+def _multilinear(derivative, *vectors):
+    """Evaluate a real multilinear form at complex arguments by expanding real/imag parts."""
+    total = 0.0 + 0.0j
+    for bits in itertools.product((0, 1), repeat=len(vectors)):
+        parts = [v.imag if b else v.real for v, b in zip(vectors, bits)]
+        total = total + (1j ** sum(bits)) * derivative(*parts)
+    return total
+
+
+def first_lyapunov(problem: AbstractContinuationProblem, u, p, omega, q):
+    """The first Lyapunov coefficient `l1` at a Hopf point `(u, p)` with `A q = i omega q`."""
+
+    def g(x):
+        return problem.residual(x, p)
+
+    def d1(x, a):
+        return jax.jvp(g, (x,), (a,))[1]
+
+    def b_form(a, b):
+        return jax.jvp(lambda x: d1(x, a), (u,), (b,))[1]
+
+    def c_form(a, b, c):
+        return jax.jvp(lambda x: jax.jvp(lambda y: d1(y, a), (x,), (b,))[1], (u,), (c,))[1]
+
+    a_mat = jax.jacfwd(g)(u)
+    m = u.shape[0]
+    q = q / jnp.linalg.norm(q)
+    # Adjoint eigenvector: A^T p = -i omega p, the eigenvalue of A^T nearest -i omega.
+    ev, vecs = jnp.linalg.eig(a_mat.T)
+    k = jnp.argmin(jnp.abs(ev + 1j * omega))
+    pv = vecs[:, k]
+    pv = pv / jnp.conj(jnp.vdot(pv, q))  # p^H q = 1
+    qbar = jnp.conj(q)
+    b_qqbar = _multilinear(b_form, q, qbar).real
+    h11 = jnp.linalg.solve(a_mat, b_qqbar)
+    b_qq = _multilinear(b_form, q, q)
+    h20 = jnp.linalg.solve(2j * omega * jnp.eye(m) - a_mat, b_qq)
+    term = (
+        jnp.vdot(pv, _multilinear(c_form, q, q, qbar))
+        - 2.0 * jnp.vdot(pv, _multilinear(b_form, q, h11 + 0j))
+        + jnp.vdot(pv, _multilinear(b_form, qbar, h20))
+    )
+    return term.real / (2.0 * omega)

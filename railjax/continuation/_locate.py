@@ -1,0 +1,91 @@
+"""Locating special points by Newton's method on extended systems.
+
+Detection (a sign change of a test function between two points of a branch) only brackets a
+special point. Each one is then computed as a regular solution of an extended system, so it is
+found to Newton accuracy (~1e-10 and better in `p`) rather than to a bisection tolerance:
+
+- fold (limit point): `G(u, p) = 0, G_u v = 0, c.v = 1` in `(u, p, v)` (Seydel 2010, sec. 5.5;
+  Moore and Spence 1980);
+- simple branch point: `G(u, p) + beta w = 0, G_u^T w = 0, w.w = 1, G_p.w = 0` in
+  `(u, p, w, beta)`, regular at a simple branch point with `beta = 0` (Moore 1980).
+
+These work for any `AbstractContinuationProblem` (equilibria, shooting residuals).
+The Hopf system lives in `_hopf.py` since it needs the vector field itself.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import optimistix as optx
+
+from .._custom_types import Array
+from ._problem import AbstractContinuationProblem
+
+
+class Located(eqx.Module):
+    """A located special point: the solution, the extra unknowns and how well it converged."""
+
+    u: Array
+    p: Array
+    extra: Array  # the null vector / eigen-data of the extended system
+    converged: Array  # bool
+    precision: Array  # max-norm of the extended residual at the solution
+
+
+def _solve(fn, z0, newton: optx.AbstractRootFinder, max_steps: int):
+    sol = optx.root_find(fn, newton, z0, max_steps=max_steps, throw=False)
+    res = jnp.max(jnp.abs(fn(sol.value, None)))
+    ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(sol.value))
+    return sol.value, ok, res
+
+
+def _jvp_u(problem, u, p, v):
+    return jax.jvp(lambda uu: problem.residual(uu, p), (u,), (v,))[1]
+
+
+def _vjp_u(problem, u, p, w):
+    _, pull = jax.vjp(lambda uu: problem.residual(uu, p), u)
+    return pull(w)[0]
+
+
+def locate_fold(problem: AbstractContinuationProblem, u0, p0, v0, *,
+                newton=optx.Newton(rtol=1e-12, atol=1e-12), max_steps: int = 40) -> Located:
+    """Solve the fold system from a guess `(u0, p0)` and approximate null vector `v0`."""
+    m = u0.shape[0]
+    c = v0 / jnp.dot(v0, v0)
+
+    def fn(z, args):
+        u, p, v = z[:m], z[m], z[m + 1:]
+        return jnp.concatenate(
+            [problem.residual(u, p), _jvp_u(problem, u, p, v), (jnp.dot(c, v) - 1.0)[None]]
+        )
+
+    z0 = jnp.concatenate([u0, p0[None], v0 / jnp.dot(c, v0)])
+    z, ok, res = _solve(fn, z0, newton, max_steps)
+    return Located(u=z[:m], p=z[m], extra=z[m + 1:], converged=ok, precision=res)
+
+
+def locate_branch_point(problem: AbstractContinuationProblem, u0, p0, w0, *,
+                        newton=optx.Newton(rtol=1e-12, atol=1e-12),
+                        max_steps: int = 40) -> Located:
+    """Solve Moore's branch-point system from a guess and an approximate left null vector."""
+    m = u0.shape[0]
+
+    def fn(z, args):
+        u, p, w, beta = z[:m], z[m], z[m + 1:2 * m + 1], z[2 * m + 1]
+        g_p = jax.jvp(lambda pp: problem.residual(u, pp), (p,), (jnp.ones_like(p),))[1]
+        return jnp.concatenate(
+            [
+                problem.residual(u, p) + beta * w,
+                _vjp_u(problem, u, p, w),
+                (jnp.dot(w, w) - 1.0)[None],
+                jnp.dot(g_p, w)[None],
+            ]
+        )
+
+    w0 = w0 / jnp.linalg.norm(w0)
+    z0 = jnp.concatenate([u0, p0[None], w0, jnp.zeros((1,), u0.dtype)])
+    z, ok, res = _solve(fn, z0, newton, max_steps)
+    # A genuine simple branch point has beta = 0; a converged beta != 0 is a spurious solution.
+    ok = ok & (jnp.abs(z[2 * m + 1]) < 1e-8 * (1.0 + jnp.max(jnp.abs(z[:m]))))
+    return Located(u=z[:m], p=z[m], extra=z[m + 1:2 * m + 1], converged=ok, precision=res)

@@ -1,0 +1,229 @@
+"""Pseudo-arclength continuation (PALC): one predictor-corrector step as a pure function.
+
+The state lives in `z = (u, p)`. A step predicts along the unit tangent `tau`,
+`z_pred = z + ds tau`, and corrects on the hyperplane `<tau, z - z_pred>_W = 0` with a Newton
+root find (Keller 1977; Seydel 2010, sec. 4.4). The tangent at the new point solves the bordered
+system `[G_z; (W tau)^T] tau_new = [0; 1]`, which keeps the orientation through folds. The inner
+product is weighted, `<a, b>_W = a_u . b_u / u_scale^2 + a_p b_p / p_scale^2`, so that states in
+millimetres and a speed in metres per second can share one arclength.
+
+??? cite "References"
+
+    ```bibtex
+    @incollection{keller1977,
+      author = {Keller, H. B.},
+      title = {Numerical solution of bifurcation and nonlinear eigenvalue problems},
+      booktitle = {Applications of Bifurcation Theory},
+      publisher = {Academic Press}, year = {1977}, pages = {359--384}}
+    @book{seydel2010,
+      author = {Seydel, R.}, title = {Practical Bifurcation and Stability Analysis},
+      publisher = {Springer}, edition = {3}, year = {2010}}
+    ```
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import optimistix as optx
+
+from .._custom_types import Array, Bool, Float, Int, PyTree
+from .._results import RESULTS
+from ._problem import AbstractContinuationProblem
+from ._stepsize import NewtonCountStepSize
+
+
+class ContinuationState(eqx.Module):
+    """Everything that evolves during a run: explicit state in, state out."""
+
+    u: Float[Array, " m"]
+    p: Float[Array, ""]
+    tau: Float[Array, " m+1"]  # unit tangent in the weighted norm
+    ds: Float[Array, ""]  # signed next step length
+    jac: Float[Array, "m m+1"]  # [G_u | G_p] at (u, p)
+    observed: PyTree
+    tests: Float[Array, "2"]  # (tau_p, scaled det of the bordered Jacobian)
+    num_newton: Int[Array, ""]
+    accepted: Bool[Array, ""]  # did the last step add a point?
+    num_fail: Int[Array, ""]  # consecutive failed corrections
+    num_steps: Int[Array, ""]  # attempted steps
+    done: Bool[Array, ""]
+    result: RESULTS
+
+
+def _bordered_det(jac, tau_w):
+    # Sign-preserving, scale-free determinant of [G_z; tau^T]: its sign flips at a simple
+    # branch point and not at a regular fold.
+    sign, logabs = jnp.linalg.slogdet(jnp.concatenate([jac, tau_w[None, :]], axis=0))
+    return sign * jnp.exp(logabs / jac.shape[1])
+
+
+class PALC(eqx.Module):
+    """Pseudo-arclength continuation with a Newton corrector.
+
+    **Arguments:**
+
+    - `corrector`: an optimistix root finder for the bordered corrector system
+      (default `optx.Newton(rtol=1e-10, atol=1e-10)`).
+    - `stepsize`: the step-length rule, e.g. `NewtonCountStepSize(ds=0.05, ds_max=0.5)`.
+    - `max_newton`: corrector iterations allowed before a step counts as failed.
+    - `u_scale`, `p_scale`: characteristic sizes of the state and of the parameter that define
+      the weighted arclength (a step of `ds` moves about `ds * u_scale` in the state when the
+      branch is vertical, `ds * p_scale` in the parameter when it is horizontal).
+    - `max_correction`: a converged correction farther than `max_correction * |ds|` from the
+      predictor is rejected as a jump to another branch, and the step is shrunk.
+    """
+
+    corrector: optx.AbstractRootFinder = optx.Newton(rtol=1e-10, atol=1e-10)
+    stepsize: NewtonCountStepSize = NewtonCountStepSize()
+    max_newton: int = 12
+    u_scale: float = 1.0
+    p_scale: float = 1.0
+    max_correction: float = 1.0
+
+    def __check_init__(self):
+        if self.u_scale <= 0 or self.p_scale <= 0:
+            raise ValueError("u_scale and p_scale must be positive")
+        if self.max_newton < 1:
+            raise ValueError("max_newton must be at least 1")
+
+    def weights(self, m: int, dtype) -> Array:
+        w_u = jnp.full((m,), 1.0 / self.u_scale**2, dtype=dtype)
+        return jnp.concatenate([w_u, jnp.full((1,), 1.0 / self.p_scale**2, dtype=dtype)])
+
+    # -- pieces -----------------------------------------------------------------------------
+
+    def jacobian(self, problem: AbstractContinuationProblem, u, p):
+        """`[G_u | G_p]` by forward-mode differentiation, `(m, m + 1)`."""
+        m = u.shape[0]
+
+        def g(z):
+            return problem.residual(z[:m], z[m])
+
+        return jax.jacfwd(g)(jnp.concatenate([u, p[None]]))
+
+    def tangent(self, jac, tau_old, w):
+        """Unit tangent from the bordered system, oriented along `tau_old`."""
+        m = jac.shape[0]
+        a = jnp.concatenate([jac, (w * tau_old)[None, :]], axis=0)
+        rhs = jnp.zeros((m + 1,), jac.dtype).at[m].set(1.0)
+        t = jnp.linalg.solve(a, rhs)
+        return t / jnp.sqrt(jnp.sum(w * t * t))
+
+    def _point(self, problem, u, p, tau_old, w):
+        jac = self.jacobian(problem, u, p)
+        tau = self.tangent(jac, tau_old, w)
+        observed = problem.observe(u, p, jac[:, :-1])
+        tests = jnp.stack([tau[-1], _bordered_det(jac, w * tau)])
+        return jac, tau, observed, tests
+
+    # -- protocol ---------------------------------------------------------------------------
+
+    def init(self, problem: AbstractContinuationProblem, u0, p0, direction) -> tuple:
+        """Correct `u0` at fixed `p0`; return `(state, newton_result)`.
+
+        `direction` (+1 or -1, an array) orients the first tangent towards increasing or
+        decreasing `p`.
+        """
+        m = u0.shape[0]
+        w = self.weights(m, u0.dtype)
+
+        def fixed_p(u, args):
+            return problem.residual(u, p0)
+
+        sol = optx.root_find(
+            fixed_p, self.corrector, u0, max_steps=4 * self.max_newton, throw=False
+        )
+        u = sol.value
+        # A reference direction that points along +-p; the bordered solve gives the tangent.
+        e_p = jnp.zeros((m + 1,), u.dtype).at[m].set(direction / w[m])
+        jac, tau, observed, tests = self._point(problem, u, p0, e_p, w)
+        finite = jnp.all(jnp.isfinite(u)) & jnp.all(jnp.isfinite(tau))
+        ok = (sol.result == optx.RESULTS.successful) & finite
+        state = ContinuationState(
+            u=u,
+            p=p0,
+            tau=tau,
+            ds=jnp.asarray(self.stepsize.ds, dtype=u.dtype),
+            jac=jac,
+            observed=observed,
+            tests=tests,
+            num_newton=jnp.asarray(sol.stats["num_steps"]),
+            accepted=ok,
+            num_fail=jnp.asarray(0),
+            num_steps=jnp.asarray(0),
+            done=~ok,
+            result=RESULTS.where(ok, RESULTS.successful, RESULTS.newton_failed),
+        )
+        return state
+
+    def step(self, problem: AbstractContinuationProblem, state: ContinuationState,
+             p_span: Array, max_steps: int) -> ContinuationState:
+        """One predictor-corrector step; never raises. A failed correction halves `ds`."""
+        m = state.u.shape[0]
+        w = self.weights(m, state.u.dtype)
+        z = jnp.concatenate([state.u, state.p[None]])
+        z_pred = z + state.ds * state.tau
+        wtau = w * state.tau
+
+        def corrector_system(zz, args):
+            arc = jnp.dot(wtau, zz - z_pred)
+            return jnp.concatenate([problem.residual(zz[:m], zz[m]), arc[None]])
+
+        sol = optx.root_find(
+            corrector_system, self.corrector, z_pred, max_steps=self.max_newton, throw=False
+        )
+        z_new = sol.value
+        n_iter = sol.stats["num_steps"]
+        dist = jnp.sqrt(jnp.sum(w * (z_new - z_pred) ** 2))
+        ok = (
+            (sol.result == optx.RESULTS.successful)
+            & jnp.all(jnp.isfinite(z_new))
+            & (dist <= self.max_correction * jnp.abs(state.ds) + 1e-12)
+        )
+        u_new, p_new = z_new[:m], z_new[m]
+        # Evaluate the new point's Jacobian, tangent and spectrum; discarded if not ok.
+        u_eval = jnp.where(ok, u_new, state.u)
+        p_eval = jnp.where(ok, p_new, state.p)
+        jac, tau, observed, tests = self._point(problem, u_eval, p_eval, state.tau, w)
+        ok = ok & jnp.all(jnp.isfinite(tau)) & jnp.all(jnp.isfinite(jac))
+
+        def pick(new, old):
+            return jax.tree_util.tree_map(lambda a, b: jnp.where(ok, a, b), new, old)
+
+        ds_next = self.stepsize.adapt(state.ds, ok, n_iter)
+        num_steps = state.num_steps + 1
+        p_min, p_max = p_span[0], p_span[1]
+        p_out = jnp.where(ok, p_new, state.p)
+        too_small = (~ok) & (jnp.abs(ds_next) < self.stepsize.ds_min)
+        above = ok & (p_out > p_max)
+        below = ok & (p_out < p_min)
+        exhausted = num_steps >= max_steps
+        result = RESULTS.where(
+            above,
+            RESULTS.reached_p_max,
+            RESULTS.where(
+                below,
+                RESULTS.reached_p_min,
+                RESULTS.where(
+                    too_small,
+                    RESULTS.min_step_reached,
+                    RESULTS.where(exhausted, RESULTS.max_steps_reached, RESULTS.successful),
+                ),
+            ),
+        )
+        done = above | below | too_small | exhausted
+        return ContinuationState(
+            u=pick(u_new, state.u),
+            p=p_out,
+            tau=pick(tau, state.tau),
+            ds=ds_next,
+            jac=pick(jac, state.jac),
+            observed=pick(observed, state.observed),
+            tests=pick(tests, state.tests),
+            num_newton=jnp.asarray(n_iter),
+            accepted=ok,
+            num_fail=jnp.where(ok, 0, state.num_fail + 1),
+            num_steps=num_steps,
+            done=done,
+            result=result,
+        )
