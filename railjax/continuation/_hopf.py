@@ -14,7 +14,9 @@ The first Lyapunov coefficient follows Kuznetsov (2004, eq. 3.20 and sec. 10.2.2
 with `A q = i omega q`, `A^T p = -i omega p`, `p^H q = 1`, `q^H q = 1`, and `B`, `C` the second
 and third derivatives of `G`. `l1 < 0`: supercritical (a stable cycle is born); `l1 > 0`:
 subcritical (an unstable cycle, the railway case of a nonlinear critical speed below the
-linear one). For `z' = (mu + i omega) z + c1 z |z|^2`, `l1 = Re(c1) / omega`.
+linear one). The value depends on the normalisation `q^H q = 1`: for
+`w' = (mu + i omega) w + c w |w|^2` written in Cartesian coordinates `w = x1 + i x2`,
+`x = z q + conj(z q)` gives `w = sqrt(2) z` and so `l1 = 2 Re(c) / omega`.
 
 ??? cite "References"
 

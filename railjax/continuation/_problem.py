@@ -14,6 +14,38 @@ from .._custom_types import Array, Lens, Params, VectorField
 from .._misc import as_param
 
 
+class StableLens:
+    """A lens whose equality is that of its code, so an inline `lambda` does not recompile.
+
+    `eqx.filter_jit` caches on static fields by equality. Two evaluations of the same
+    `lambda p: p["mu"]` are different objects, so a fresh lambda per call would retrace the
+    whole continuation (about a second). Lenses are compared by code object, defaults and
+    closure contents instead: equal source at the same place in the program means equal lens.
+    """
+
+    __slots__ = ("fn",)
+
+    def __init__(self, fn):
+        self.fn = fn.fn if isinstance(fn, StableLens) else fn
+
+    def __call__(self, params):
+        return self.fn(params)
+
+    def _key(self):
+        fn = self.fn
+        code = getattr(fn, "__code__", None)
+        if code is None:
+            return (id(fn),)
+        cells = tuple(id(c.cell_contents) for c in (fn.__closure__ or ()))
+        return (code, id(getattr(fn, "__globals__", None)), fn.__defaults__, cells)
+
+    def __eq__(self, other):
+        return isinstance(other, StableLens) and self._key() == other._key()
+
+    def __hash__(self):
+        return hash(self._key()[0])
+
+
 def get_param(params: Params, where: Lens) -> Array:
     """Read the continuation parameter selected by the lens `where`."""
     return where(params)
@@ -77,7 +109,7 @@ class EquilibriumProblem(AbstractContinuationProblem):
 
     vector_field: VectorField = eqx.field(static=True)
     params: Params
-    where: Lens = eqx.field(static=True)
+    where: Lens = eqx.field(static=True, converter=StableLens)
 
     def params_at(self, p):
         return set_param(self.params, self.where, p)

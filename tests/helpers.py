@@ -1,0 +1,90 @@
+"""Canonical problems with exact answers (test oracles), shared by the test modules."""
+
+import jax.numpy as jnp
+import numpy as np
+
+# ---------------------------------------------------------------------------------------
+# Equilibria (continuation core)
+# ---------------------------------------------------------------------------------------
+
+
+def fold_field(t, y, params):
+    """`u' = p + u - u^3/3`: folds at `p = -+2/3` (`u = +-1`)."""
+    return params["mu"] + y - y**3 / 3.0
+
+
+def pitchfork_field(t, y, params):
+    """`u' = p u - u^3`: trivial branch `u = 0`, pitchfork branch point at `p = 0`."""
+    return params["mu"] * y - y**3
+
+
+def transcritical_field(t, y, params):
+    """`u' = p u - u^2` plus a decoupled stable state: branch point at `p = 0`."""
+    u, v = y[0], y[1]
+    return jnp.stack([params["mu"] * u - u * u, -v])
+
+
+def hopf_cartesian(t, y, params):
+    """`r' = r (mu + a r^2 - r^4)`, `theta' = 1 + 0.1 r^2` in Cartesian form.
+
+    `params["a"] = 2` is the subcritical problem of the issues (Hopf at mu = 0, fold of
+    cycles at mu = -1); `a = -1` with no quintic term is supercritical Stuart-Landau
+    (`params["quintic"] = 0`).
+    """
+    x, v = y[0], y[1]
+    r2 = x * x + v * v
+    g = params["mu"] + params["a"] * r2 - params["quintic"] * r2 * r2
+    w = 1.0 + 0.1 * r2
+    return jnp.stack([g * x - w * v, g * v + w * x])
+
+
+def subcritical_params(mu=-0.5):
+    return {"mu": jnp.asarray(mu), "a": jnp.asarray(2.0), "quintic": jnp.asarray(1.0)}
+
+
+def supercritical_params(mu=-0.5):
+    return {"mu": jnp.asarray(mu), "a": jnp.asarray(-1.0), "quintic": jnp.asarray(0.0)}
+
+
+def bratu_field(t, y, params):
+    """Discretised Bratu problem `u'' + lam e^u = 0` on (0, 1), `u(0) = u(1) = 0`.
+
+    Central differences on `n` interior nodes. The continuous problem folds at
+    `lam* = 3.51383071912516` (e.g. Mohsen 2014); the discrete fold converges to it as h^2.
+    """
+    n = y.shape[0]
+    h = 1.0 / (n + 1)
+    up = jnp.concatenate([y[1:], jnp.zeros((1,), y.dtype)])
+    um = jnp.concatenate([jnp.zeros((1,), y.dtype), y[:-1]])
+    return (up - 2 * y + um) / h**2 + params["lam"] * jnp.exp(y)
+
+
+BRATU_FOLD = 3.51383071912516
+
+
+def bratu_fold_discrete(n: int) -> float:
+    """The fold of the discretised Bratu problem, by an independent numpy computation.
+
+    Shooting on the discrete recurrence: for a guess `u_1 = s`, `u_{k+1} = 2u_k - u_{k-1} -
+    h^2 lam e^{u_k}` gives `u_{n+1}(s, lam)`; the fold is where `d u_{n+1}/ds = 0` and
+    `u_{n+1} = 0` simultaneously, solved here by scipy on the 2x2 system.
+    """
+    from scipy.optimize import fsolve
+
+    h = 1.0 / (n + 1)
+
+    def end(s, lam):
+        u_prev, u, du_prev, du = 0.0, s, 0.0, 1.0
+        for _ in range(n):
+            u_next = 2 * u - u_prev - h * h * lam * np.exp(u)
+            du_next = 2 * du - du_prev - h * h * lam * np.exp(u) * du
+            u_prev, u, du_prev, du = u, u_next, du, du_next
+        return u, du
+
+    def eqs(z):
+        s, lam = z
+        u, du = end(s, lam)
+        return [u, du]
+
+    s, lam = fsolve(eqs, [0.14, 3.5], xtol=1e-14)
+    return float(lam)

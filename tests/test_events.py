@@ -1,0 +1,74 @@
+"""Hopf detection, location, frequency, eigenvector and first Lyapunov coefficient."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import railjax as rj
+from helpers import hopf_cartesian, subcritical_params, supercritical_params
+
+
+def mu_lens(p):
+    return p["mu"]
+
+
+@pytest.mark.parametrize(
+    "params, c_re", [(subcritical_params(-0.5), 2.0), (supercritical_params(-0.5), -1.0)]
+)
+def test_hopf_normal_forms(params, c_re):
+    br = rj.continue_equilibria(
+        hopf_cartesian, jnp.array([0.0, 0.0]), params, mu_lens, p_span=(-0.5, 0.5), ds=0.07,
+        ds_max=0.1,
+    )
+    hopfs = br.hopf_points()
+    assert len(hopfs) == 1
+    h = hopfs[0]
+    assert h.converged and abs(h.p) < 1e-10 and np.max(np.abs(h.y)) < 1e-10
+    assert abs(h.omega - 1.0) < 1e-10
+    # Critical eigenvector: A q = i omega q at the Hopf point.
+    a = jax.jacfwd(lambda y: hopf_cartesian(0.0, y, {**params, "mu": jnp.array(h.p)}))(h.y)
+    np.testing.assert_allclose(np.asarray(a) @ h.eigenvector, 1j * h.omega * h.eigenvector,
+                               atol=1e-10)
+    # Kuznetsov's l1 with q^H q = 1 for w' = (mu + i) w + c w |w|^2 is 2 Re(c) / omega.
+    assert abs(h.lyapunov - 2 * c_re) < 1e-9
+    assert h.subcritical == (c_re > 0)
+    # Stable before, unstable after, with a complex pair.
+    assert np.all(br.stable[br.p < -1e-6]) and not np.any(br.stable[br.p > 1e-6])
+
+
+def brusselator(t, y, params):
+    x, v = y[0], y[1]
+    a, b = params["a"], params["b"]
+    return jnp.stack([a - (b + 1) * x + x * x * v, b * x - x * x * v])
+
+
+def test_hopf_brusselator_off_origin():
+    # Equilibrium (a, b/a); Hopf at b = 1 + a^2 with omega = a (Kuznetsov 2004, ex. 3.x).
+    a = 1.5
+    params = {"a": jnp.array(a), "b": jnp.array(2.0)}
+    br = rj.continue_equilibria(
+        brusselator, jnp.array([a, 2.0 / a]), params, lambda p: p["b"], p_span=(1.0, 4.0),
+        ds=0.1, ds_max=0.3,
+    )
+    (h,) = br.hopf_points()
+    assert abs(h.p - (1 + a * a)) < 1e-10
+    assert abs(h.omega - a) < 1e-10
+    np.testing.assert_allclose(h.y, [a, (1 + a * a) / a], atol=1e-10)
+    assert h.lyapunov < 0  # the Brusselator's Hopf point is supercritical
+
+
+def test_lyapunov_sign_invariant_under_linear_change_of_coordinates():
+    t = jnp.array([[2.0, 0.7], [-0.3, 0.5]])
+    t_inv = jnp.linalg.inv(t)
+
+    def skewed(time, z, params):
+        return t @ hopf_cartesian(time, t_inv @ z, params)
+
+    for params, sign in ((subcritical_params(-0.5), 1), (supercritical_params(-0.5), -1)):
+        br = rj.continue_equilibria(
+            skewed, jnp.array([0.0, 0.0]), params, mu_lens, p_span=(-0.5, 0.5), ds=0.07,
+            ds_max=0.1,
+        )
+        (h,) = br.hopf_points()
+        assert abs(h.p) < 1e-10 and np.sign(h.lyapunov) == sign

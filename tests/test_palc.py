@@ -1,0 +1,101 @@
+"""Pseudo-arclength continuation of equilibria against exact answers."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import railjax as rj
+from helpers import (
+    BRATU_FOLD,
+    bratu_field,
+    bratu_fold_discrete,
+    fold_field,
+    pitchfork_field,
+    transcritical_field,
+)
+
+
+def mu_lens(p):
+    return p["mu"]
+
+
+def test_fold_normal_form_both_folds():
+    br = rj.continue_equilibria(
+        fold_field, jnp.array([-2.0]), {"mu": jnp.array(-1.0)}, mu_lens, p_span=(-1.0, 1.0),
+        ds=0.05, ds_max=0.2,
+    )
+    assert br.result == rj.RESULTS.reached_p_max
+    # Every stored point solves p + u - u^3/3 = 0.
+    res = br.p + br.y[:, 0] - br.y[:, 0] ** 3 / 3
+    assert np.max(np.abs(res)) < 1e-9
+    folds = br.fold_points()
+    assert [f.kind for f in folds] == ["fold", "fold"]
+    # Along the S-curve from the lower branch: first the fold at p = 2/3 (u = -1), then
+    # the one at p = -2/3 (u = +1).
+    assert abs(folds[0].p - 2 / 3) < 1e-10 and abs(folds[0].y[0] + 1) < 1e-8
+    assert abs(folds[1].p + 2 / 3) < 1e-10 and abs(folds[1].y[0] - 1) < 1e-8
+    assert all(f.converged for f in folds)
+    # Stability: f_u = 1 - u^2 < 0 on |u| > 1 only.
+    expect_stable = np.abs(br.y[:, 0]) > 1
+    near = np.abs(np.abs(br.y[:, 0]) - 1) < 1e-6
+    assert np.all(br.stable[~near] == expect_stable[~near])
+    assert len([s for s in br.special_points if s.kind == "branch_point"]) == 0
+
+
+def test_stability_bookkeeping_recomputed():
+    """Recompute each stored point's spectrum from scratch and compare (BifurcationKit-style)."""
+    br = rj.continue_equilibria(
+        fold_field, jnp.array([-2.0]), {"mu": jnp.array(-1.0)}, mu_lens, p_span=(-1.0, 1.0),
+        ds=0.05, ds_max=0.2,
+    )
+    for k in range(len(br.p)):
+        jac = jax.jacfwd(lambda y: fold_field(0.0, y, {"mu": br.p[k]}))(br.y[k])
+        ev = np.linalg.eigvals(np.asarray(jac))
+        np.testing.assert_allclose(np.sort(ev.real), np.sort(br.eigenvalues[k].real), atol=1e-9)
+        assert bool(br.stable[k]) == bool(np.all(ev.real < 0))
+
+
+@pytest.mark.parametrize("direction", [1, -1])
+def test_pitchfork_branch_point(direction):
+    p0 = -0.5 if direction == 1 else 0.5
+    br = rj.continue_equilibria(
+        pitchfork_field, jnp.array([0.0]), {"mu": jnp.array(p0)}, mu_lens,
+        p_span=(-0.6, 0.6), ds=0.07, ds_max=0.1, direction=direction,
+    )
+    bps = [s for s in br.special_points if s.kind == "branch_point"]
+    assert len(bps) == 1
+    assert abs(bps[0].p) < 1e-10 and abs(bps[0].y[0]) < 1e-10 and bps[0].converged
+    assert not any(s.kind == "fold" for s in br.special_points)
+
+
+def test_transcritical_branch_point_on_nontrivial_branch():
+    # Follow u = p (the non-trivial branch) through the crossing with u = 0 at p = 0.
+    br = rj.continue_equilibria(
+        transcritical_field, jnp.array([-0.5, 0.0]), {"mu": jnp.array(-0.5)}, mu_lens,
+        p_span=(-0.6, 0.6), ds=0.05, ds_max=0.1,
+    )
+    np.testing.assert_allclose(br.y[:, 0], br.p, atol=1e-9)
+    bps = [s for s in br.special_points if s.kind == "branch_point"]
+    assert len(bps) == 1 and abs(bps[0].p) < 1e-10
+    # Exchange of stability: u = p is unstable for p < 0 (f_u = p - 2u = -p > 0).
+    assert not np.any(br.stable[br.p < -1e-3]) and np.all(br.stable[br.p > 1e-3])
+
+
+def test_bratu_fold_n50():
+    n = 50
+    br = rj.continue_equilibria(
+        bratu_field, jnp.zeros(n), {"lam": jnp.array(0.1)}, lambda p: p["lam"],
+        p_span=(0.05, 4.0), ds=0.2, ds_max=1.0, max_steps=200,
+        algorithm=None,
+    )
+    folds = br.fold_points()
+    assert len(folds) == 1
+    lam_fold = folds[0].p
+    # Independent oracle: shooting on the discrete recurrence (scipy), and the continuous
+    # fold lam* = 3.5138 approached to O(h^2).
+    assert abs(lam_fold - bratu_fold_discrete(n)) < 1e-9
+    assert abs(lam_fold - BRATU_FOLD) < 5e-3
+    # After the fold the branch returns to small lambda on the upper (unstable) branch.
+    assert br.result == rj.RESULTS.reached_p_min
+    assert np.all(br.stable[: folds[0].index]) and not np.any(br.stable[folds[0].index + 2:])
