@@ -48,3 +48,9 @@ from ._wheelrail import (
     ClosedFormWheelRail as ClosedFormWheelRail,
 )
 from ._wheelset import SuspendedWheelset as SuspendedWheelset
+from ._simulate import (
+    ramp_down as ramp_down,
+    RampDown as RampDown,
+    simulate as simulate,
+    Simulation as Simulation,
+)
