@@ -142,6 +142,25 @@ class CooperriderBogie(eqx.Module):
         )
         return jnp.concatenate([v, acc])
 
+    def energy(self, y):
+        """Kinetic energy plus suspension and flange potential, J (closed-form contact on
+        ideal track): conserved when creep and damping are switched off."""
+        q, v = y[:6], y[6:]
+        b = self.half_wheelbase
+        x_i = jnp.stack([b, -b])
+        y_w, psi_w = q[jnp.array([0, 2])], q[jnp.array([1, 3])]
+        p, s = self.primary, self.secondary
+        masses = jnp.stack(
+            [self.wheelset_mass, self.wheelset_inertia_z] * 2
+            + [self.frame_mass, self.frame_inertia_z]
+        )
+        kinetic = 0.5 * jnp.sum(masses * v**2)
+        d = y_w - q[4] - x_i * q[5]
+        primary = jnp.sum(p.k_y * d**2 + p.k_x * p.half_spacing**2 * (psi_w - q[5]) ** 2)
+        secondary = s.k_y * q[4] ** 2 + s.k_x * s.half_spacing**2 * q[5] ** 2
+        flange = jnp.sum(self.wheel_rail.flange.potential(y_w))
+        return kinetic + primary + secondary + flange
+
     def equilibrium_guess(self):
         return LAYOUT.zeros()
 

@@ -17,6 +17,8 @@ class StateLayout:
 
     - `coordinates`: names of the generalised coordinates, e.g. `("y_ws1", "psi_ws1")`.
     - `internal`: names of first-order internal states, e.g. `("s_yd1",)`.
+    - `even`: names (coordinates or internal states) that keep their sign under the mirror
+        map `y -> -y` of the track (vertical and pitch motion); all others change sign.
 
     !!! example
 
@@ -30,6 +32,7 @@ class StateLayout:
 
     coordinates: tuple[str, ...]
     internal: tuple[str, ...] = ()
+    even: tuple[str, ...] = ()
 
     def __post_init__(self):
         names = self.names
@@ -69,6 +72,11 @@ class StateLayout:
 
     def internal_states(self, y):
         return y[..., 2 * self.n_dof :]
+
+    def mirror_signs(self):
+        """`+1`/`-1` per state: the mirror image of a motion `y` is `mirror_signs() * y`."""
+        even = set(self.even) | {"d" + e for e in self.even}
+        return jnp.asarray([1.0 if n in even else -1.0 for n in self.names])
 
     def zeros(self):
         return jnp.zeros(self.size, dtype=float)
