@@ -88,3 +88,77 @@ def bratu_fold_discrete(n: int) -> float:
 
     s, lam = fsolve(eqs, [0.14, 3.5], xtol=1e-14)
     return float(lam)
+
+
+# ---------------------------------------------------------------------------------------
+# Periodic orbits (shooting, Floquet multipliers) -- owned by the periodic/stability work
+# ---------------------------------------------------------------------------------------
+# `hopf_cartesian` above with `subcritical_params` is r' = r g(r), g = mu + 2 r^2 - r^4,
+# theta' = 1 + 0.1 r^2. Its cycles, period and multipliers are known in closed form.
+
+
+def subcritical_cycle(mu: float, branch: str) -> dict:
+    """Exact cycle of the subcritical problem for -1 < mu < 0.
+
+    `branch="stable"`: r^2 = 1 + sqrt(1 + mu); `"unstable"`: r^2 = 1 - sqrt(1 + mu).
+    Period 2 pi / (1 + 0.1 r^2); nontrivial multiplier exp(T r g'(r)) = exp(T (4 r^2 - 4 r^4))
+    (the radial variational equation, since g(r) = 0 on the cycle).
+    """
+    sign = {"stable": 1.0, "unstable": -1.0}[branch]
+    r2 = 1.0 + sign * np.sqrt(1.0 + mu)
+    period = 2 * np.pi / (1 + 0.1 * r2)
+    mult = np.exp(period * (4 * r2 - 4 * r2 * r2))
+    return {"r": np.sqrt(r2), "period": period, "multiplier": mult}
+
+
+def supercritical_cycle(mu: float) -> dict:
+    """Stuart-Landau, g = mu - r^2 (mu > 0): r = sqrt(mu), multiplier exp(-2 mu T)."""
+    period = 2 * np.pi / (1 + 0.1 * mu)
+    return {"r": np.sqrt(mu), "period": period, "multiplier": np.exp(-2 * mu * period)}
+
+
+STIFF_RATE = 1000.0
+
+
+def stiff_hopf_field(t, y, params):
+    """The subcritical problem with a fast state z, z' = -1000 (z - r^2), feeding the growth.
+
+    g = mu + 2 z - r^4: on a cycle z = r^2, so cycles, periods and amplitudes are those of
+    `subcritical_cycle`; `stiff_cycle` gives the exact multipliers.
+    """
+    x, v, z = y[0], y[1], y[2]
+    r2 = x * x + v * v
+    g = params["mu"] + 2.0 * z - r2 * r2
+    w = 1.0 + 0.1 * r2
+    return jnp.stack([g * x - w * v, g * v + w * x, -STIFF_RATE * (z - r2)])
+
+
+def stiff_cycle(mu: float, branch: str) -> dict:
+    """Exact cycle of `stiff_hopf_field`: `subcritical_cycle` plus the exact multipliers.
+
+    In polar coordinates (r, z, theta) the linearisation about the cycle has constant
+    coefficients and theta does not feed back, so the multipliers are 1 and exp(T lam) for
+    the eigenvalues lam of [[-4 r^4, 2 r], [2000 r, -1000]] (d(r', z')/d(r, z) at g = 0).
+    """
+    c = subcritical_cycle(mu, branch)
+    r = c["r"]
+    a = np.array([[-4 * r**4, 2 * r], [2 * STIFF_RATE * r, -STIFF_RATE]])
+    lam = np.sort(np.linalg.eigvals(a).real)[::-1]
+    c["slow_multiplier"] = float(np.exp(c["period"] * lam[0]))
+    c["fast_multiplier"] = float(np.exp(c["period"] * lam[1]))  # ~exp(-5000): 0.0
+    return c
+
+
+def roessler_field(t, y, params):
+    """Roessler: x' = -y - z, y' = x + a y, z' = b + z (x - c); a = b = 0.2 in the tests."""
+    x, v, z = y[0], y[1], y[2]
+    return jnp.stack([-v - z, x + params["a"] * v, params["b"] + z * (x - params["c"])])
+
+
+def roessler_params(c=2.5):
+    return {"a": jnp.asarray(0.2), "b": jnp.asarray(0.2), "c": jnp.asarray(c)}
+
+
+def linear_field(t, y, params):
+    """y' = A y with A = params["A"]: the flow is expm(A t), the monodromy expm(A T)."""
+    return params["A"] @ y
