@@ -15,5 +15,17 @@ from .continuation import (
     continue_equilibria as continue_equilibria,
     continue_equilibria_scan as continue_equilibria_scan,
 )
+from .periodic import (
+    Cycle as Cycle,
+    CycleProblem as CycleProblem,
+    Flow as Flow,
+    PoincareSection as PoincareSection,
+    find_cycle as find_cycle,
+)
+from .periodic._cycle_branch import (
+    CycleBranch as CycleBranch,
+    CycleSpecialPoint as CycleSpecialPoint,
+    continue_cycles as continue_cycles,
+)
 
 __version__ = "0.1.0"

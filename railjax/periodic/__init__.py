@@ -1,8 +1,16 @@
 """Periodic orbits: integration (`Flow`), Poincare sections, shooting, `find_cycle`."""
 
+from ._cycle import Cycle as Cycle
+from ._cycle import find_cycle as find_cycle
 from ._flow import Flow as Flow
-from ._root_finder import (
-    StageChord as StageChord,
-    implicit_solver as implicit_solver,
-    stage_root_finder as stage_root_finder,
-)
+from ._root_finder import StageChord as StageChord
+from ._root_finder import implicit_solver as implicit_solver
+from ._root_finder import stage_root_finder as stage_root_finder
+from ._section import Crossing as Crossing
+from ._section import PoincareSection as PoincareSection
+from ._section import first_return as first_return
+from ._section import next_crossing as next_crossing
+from ._shooting import CycleProblem as CycleProblem
+from ._shooting import monodromy_from_jacobian as monodromy_from_jacobian
+from ._shooting import orbit_amplitude as orbit_amplitude
+from ._shooting import shooting_residual as shooting_residual

@@ -171,6 +171,7 @@ class Flow(eqx.Module):
         *,
         direction: int = 0,
         t0=0.0,
+        t_skip=None,
     ) -> dfx.Solution:
         """Integrate until the scalar `cond_fn(y)` changes sign (a Poincare section crossing).
 
@@ -183,12 +184,16 @@ class Flow(eqx.Module):
         - `t_max`: give up at this time.
         - `direction`: `+1` for crossings with `cond_fn` increasing (`<= 0` to `> 0`), `-1`
             decreasing (`> 0` to `<= 0`), `0` either way.
+        - `t_skip`: ignore crossings before `t0 + t_skip` (needs `direction=+-1`); may be
+            traced. `crossing(..., t_skip=T_tr)` is a transient simulation followed by the
+            next crossing, in one solve.
 
         **Returns:**
 
         A `diffrax.Solution` saved at the end: `sol.ts[-1]` is the crossing time,
         `sol.ys[-1]` the state there. `sol.event_mask` is `True` iff the section was crossed
-        before `t_max`.
+        before `t_max`; then `sol.result` is `diffrax.RESULTS.event_occurred`
+        (`diffrax.is_event(sol.result)`).
 
         !!! warning
 
@@ -200,11 +205,26 @@ class Flow(eqx.Module):
         if direction not in (-1, 0, 1):
             raise ValueError(f"`direction` must be -1, 0 or +1, got {direction!r}.")
         event_direction = {-1: False, 0: None, 1: True}[direction]
+        if t_skip is None:
+
+            def event_fn(t, y, args, **kwargs):
+                return cond_fn(y)
+
+        else:
+            if direction == 0:
+                raise ValueError("`t_skip` needs a crossing direction of +1 or -1.")
+
+            # Before t0 + t_skip the condition is held at `direction`: a step that starts
+            # there has `old = +1` (for +1, where an event needs `old <= 0`) or `old = -1`
+            # (for -1, where it needs `old > 0`), so the gate itself can never fire and
+            # the first step that can fire starts after the gate.
+            def event_fn(t, y, args, **kwargs):
+                c = cond_fn(y)
+                gate = jnp.asarray(direction, dtype=c.dtype)
+                return jnp.where(t < t0 + t_skip, gate, c)
+
         root_finder = optx.Newton(rtol=self.rtol, atol=self.atol)
-        event = dfx.Event(
-            lambda t, y, args, **kw: cond_fn(y), root_finder=root_finder,
-            direction=event_direction,
-        )
+        event = dfx.Event(event_fn, root_finder=root_finder, direction=event_direction)
         return self.solve(f, y0, params, t0, t_max, event=event)
 
     @staticmethod
@@ -220,13 +240,15 @@ class Flow(eqx.Module):
     def check(sol: dfx.Solution, what: str = "integration") -> dfx.Solution:
         """Raise `RuntimeError` with diffrax's message if a concrete `sol` failed.
 
+        A solve ended by an event (`RESULTS.event_occurred`) counts as success.
+
         Host-side only: under `jit` (traced `sol.result`) it returns `sol` unchanged, so it
         adds no host callback to compiled programs.
         """
         result = sol.result
         if is_tracer(result._value):
             return sol
-        if result != dfx.RESULTS.successful:
+        if not bool(dfx.is_okay(result)):
             steps = int(sol.stats["num_steps"])
             raise RuntimeError(f"{what} failed after {steps} steps: {dfx.RESULTS[result]}")
         return sol

@@ -1,0 +1,342 @@
+"""`find_cycle`: one periodic orbit by Newton on the shooting residual (from a guess or a run)."""
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from .._custom_types import Array, Bool, Complex, Float, Params, Scalar, VectorField
+from .._misc import as_param, check_finite_tree, check_float64
+from ..stability._floquet import floquet_multipliers, is_stable
+from ._flow import Flow
+from ._section import Crossing, PoincareSection, crossing_toward
+from ._shooting import monodromy_from_jacobian, orbit_amplitude, shooting_residual
+
+# During Newton, T is kept in [T0 / 4, max_period_factor * T0].
+_MIN_PERIOD_DIVISOR = 4.0
+
+
+class Cycle(eqx.Module):
+    """A periodic orbit found by `find_cycle`.
+
+    **Fields:**
+
+    - `y0`: the point where the orbit crosses the section, shape `(n,)`.
+    - `period`: the period `T`.
+    - `monodromy`: `M = d phi(T, y0) / d y0`, shape `(n, n)`, from the shooting Jacobian.
+    - `multipliers`: Floquet multipliers (eigenvalues of `M`), complex, sorted by decreasing
+        modulus; one of them is the trivial multiplier 1.
+    - `stable`: `True` iff all nontrivial multipliers have modulus < 1.
+    - `amplitude`: `max_t |y_i(t)|` over the orbit, shape `(n,)`.
+    - `params`, `section`, `flow`, `vector_field`: what it was computed with.
+    - `num_newton_steps`: Newton iterations used; `residual_norm`: final max-norm residual.
+    """
+
+    y0: Float[Array, " n"]
+    period: Scalar
+    monodromy: Float[Array, "n n"]
+    multipliers: Complex[Array, " n"]
+    stable: Bool[Array, ""]
+    amplitude: Float[Array, " n"]
+    params: Params
+    section: PoincareSection
+    flow: Flow
+    vector_field: VectorField = eqx.field(static=True)
+    num_newton_steps: Array
+    residual_norm: Scalar
+
+    def orbit(self, num: int = 128, ts: Array | None = None) -> tuple[Array, Array]:
+        """The orbit over one period: `(ts, ys)` with `ys[k] = y(ts[k])`, `ys[0] = y0`.
+
+        **Arguments:**
+
+        - `num`: number of equally spaced times in `[0, T]` (both ends included).
+        - `ts`: explicit times in `[0, T]` instead (increasing).
+        """
+        if ts is None:
+            ts = self.period * jnp.linspace(0.0, 1.0, num)
+        sol = self.flow.trajectory(self.vector_field, self.y0, self.params, ts)
+        Flow.check(sol, "Cycle.orbit")
+        return sol.ts, sol.ys
+
+
+# One compiled program (sign and t_skip are traced) serves every crossing search below.
+_crossing = eqx.filter_jit(crossing_toward)
+
+
+def _return_time(flow, f, s, params, section, t_max):
+    """`first_return` as two calls of the one compiled crossing program."""
+    half = _crossing(flow, f, s, params, section, -1.0, t_max)
+    if not bool(half.found):
+        return half
+    full = _crossing(flow, f, half.y, params, section, 1.0, t_max - half.t)
+    return Crossing(
+        t=half.t + full.t, y=full.y, found=full.found, num_steps=half.num_steps + full.num_steps
+    )
+
+
+def _residual_and_jacobian(flow, f, section):
+    """`fn(u, params) -> (R(u), dR/du)` whose JVP in `u` reuses the dense Jacobian.
+
+    `jax.jacfwd` through the solve integrates the state and its `n + 1` tangents in one
+    (vmapped) loop. The custom JVP makes Newton's `jax.linearize` use that Jacobian rather than
+    differentiating the solve a second time, so the compiled Newton loop holds one ODE solve,
+    not three (primal, linearisation, final Jacobian), which cuts compile time about 3x. The
+    Jacobian also comes back as `aux`: at the root it gives the monodromy matrix for free.
+    Tangents in `params` are dropped (this is only used to solve in `u`).
+    """
+
+    def value_and_jac(u, params):
+        def residual(v):
+            r = shooting_residual(flow, f, section, v, params)
+            return r, r
+
+        jac, r = jax.jacfwd(residual, has_aux=True)(u)
+        return r, jac
+
+    @jax.custom_jvp
+    def fn(u, params):
+        return value_and_jac(u, params)
+
+    @fn.defjvp
+    def fn_jvp(primals, tangents):
+        u, params = primals
+        du, _ = tangents
+        r, jac = value_and_jac(u, params)
+        return (r, jac), (jac @ du, jnp.zeros_like(jac))
+
+    return fn
+
+
+@eqx.filter_jit
+def _shoot(flow, f, section, u0, params, solver, max_steps, t_lo, t_hi):
+    fn = _residual_and_jacobian(flow, f, section)
+    # Clipping T keeps Newton off the trivial root T = 0 (phi(0, s) - s = 0 for every s),
+    # which an overshooting first step near a strongly unstable cycle would otherwise find.
+    inf = jnp.full(u0.shape[:1], jnp.inf, dtype=u0.dtype)
+    options = {"lower": (-inf).at[-1].set(t_lo), "upper": inf.at[-1].set(t_hi)}
+    sol = optx.root_find(
+        fn, solver, u0, params, has_aux=True, options=options, max_steps=max_steps, throw=False
+    )
+    # `aux` and `state.f` are the Jacobian and residual at the last linearisation point, one
+    # (converged, ~1e-12) Newton step before `sol.value`.
+    return sol.value, sol.result, sol.stats["num_steps"], sol.state.f, sol.aux
+
+
+@eqx.filter_jit
+def _amplitude(flow, f, s, period, params, num):
+    return orbit_amplitude(flow, f, s, period, params, num)
+
+
+def find_cycle(
+    f: VectorField,
+    y0: Array,
+    params: Params,
+    *,
+    section: PoincareSection = PoincareSection(),
+    period_guess=None,
+    flow: Flow | None = None,
+    rtol: float = 1e-9,
+    atol: float = 1e-9,
+    max_steps: int = 30,
+    transient=None,
+    max_return_time=None,
+    max_period_factor: float = 20.0,
+    amplitude_points: int = 64,
+) -> Cycle:
+    """Find a periodic orbit of `f(t, y, params)` by Newton's method on the shooting residual.
+
+    Solves `phi(T, s) - s = 0`, `s[index] = value` (the seed's Poincare-map method, eqs.
+    (3)-(4)) for the point `s` on `section` and the period `T`. The Newton Jacobian comes
+    from `jax.linearize` through the ODE solve (exact sensitivities of the discrete flow, the
+    variational equations (5), not finite differences), so convergence is quadratic. The
+    monodromy matrix and the Floquet multipliers are read off the Jacobian at the root.
+
+    Two ways to start:
+
+    - **From a guess** (`transient=None`): `y0` is projected onto the section and used as
+        `s`; `period_guess` is `T` (if `None`, the first return time of the trajectory from
+        the projected point). Works for unstable cycles too.
+    - **From a simulation** (`transient=T_tr`): integrate from `y0` for `T_tr` so that
+        transients die out, take the next crossing of the section as `s`, and the first return
+        time from there as the period guess. This lands on attracting cycles only (the seed's
+        way of starting the stable branch).
+
+    **Arguments:**
+
+    - `f`: autonomous vector field `f(t, y, params)`.
+    - `y0`: initial state (guess on the section, or start of the simulation), shape `(n,)`.
+    - `params`: PyTree of float64 arrays passed to `f`.
+    - `section`: the `PoincareSection`; default `y[0] = 0` crossed upwards.
+    - `period_guess`: initial guess for `T`.
+    - `flow`: the `Flow` to integrate with (default `Flow()`: Kvaerno5, rtol 1e-8).
+    - `rtol`, `atol`: Newton tolerances (on the step in `u` and on the residual). Keep them
+        above the noise floor of the discrete flow: at `Flow(rtol=1e-8)` the residual of
+        a non-stiff problem converges to ~1e-14, but an implicit solver on a stiff one
+        stalls at ~5e-10 (adaptive step-sequence changes), hence the default 1e-9.
+    - `max_steps`: Newton iterations allowed.
+    - `transient`: integration time before looking for the section, or `None`.
+    - `max_return_time`: give up looking for a crossing after this long (default:
+        `10 * period_guess`, else `max(transient, 1000)`).
+    - `max_period_factor`: Newton keeps `T` within `[T0 / 4, max_period_factor * T0]`
+        (`T0` the period guess); raise if it ends on either bound.
+    - `amplitude_points`: samples per period for `Cycle.amplitude`.
+
+    **Returns:**
+
+    A `Cycle`.
+
+    **Raises:**
+
+    - `ValueError`: bad input: `section.index` out of range, the trajectory never crosses
+        the section, or Newton converged to an equilibrium (zero amplitude) instead of a cycle.
+    - `RuntimeError`: an integration failed (`max_steps` of the `Flow` exceeded, blow-up),
+        Newton did not converge, or the period ran away (to a bound of
+        `[T0 / 4, max_period_factor * T0]`).
+
+    !!! warning
+
+        `find_cycle` checks its results on the host and so cannot itself be `jit`-ed or
+        `vmap`-ed. For transformations, use `shooting_residual` or `CycleProblem` with
+        `optx.root_find` directly.
+    """
+    check_float64("find_cycle")
+    flow = Flow() if flow is None else flow
+    y0 = as_param(y0)
+    if y0.ndim != 1:
+        raise ValueError(f"find_cycle: `y0` must be a 1-d state, got shape {y0.shape}.")
+    n = y0.shape[0]
+    section.check_index(n)
+    check_finite_tree(y0, "find_cycle: y0")
+    check_finite_tree(params, "find_cycle: params")
+
+    if max_return_time is None:
+        if period_guess is not None:
+            max_return_time = 10.0 * float(period_guess)
+        elif transient is not None:
+            max_return_time = max(float(transient), 1000.0)
+        else:
+            max_return_time = 1000.0
+    t_max = as_param(max_return_time)
+    where = (
+        f"section y[{section.index}] = {float(section.value)} "
+        f"(direction {section.direction:+d})"
+    )
+
+    if transient is not None:
+        # The transient and the next crossing after it, in one solve.
+        transient = as_param(transient)
+        first = _crossing(flow, f, y0, params, section, 1.0, transient + t_max, transient)
+        if not bool(first.found):
+            y_end = first.y
+            if not bool(jnp.all(jnp.isfinite(y_end))):
+                raise RuntimeError(
+                    f"find_cycle: the simulation from y0 failed (NaN) after "
+                    f"{int(first.num_steps)} steps: the Flow's max_steps={flow.max_steps} was "
+                    "exceeded or the solution blew up."
+                )
+            speed = float(jnp.max(jnp.abs(f(jnp.zeros(()), y_end, params))))
+            if speed <= 1e-8 * (1.0 + float(jnp.max(jnp.abs(y_end)))):
+                raise ValueError(
+                    f"find_cycle: the simulation settled to an equilibrium (|f(y)| = "
+                    f"{speed:.2e} at y = {y_end}); there is no attracting cycle from this "
+                    "start. Start elsewhere, or from a guess of an unstable cycle."
+                )
+            raise ValueError(
+                f"find_cycle: after the transient, the trajectory did not cross the {where} "
+                f"within {max_return_time}. Choose a section that the orbit crosses (check "
+                "`index`, `value` and `direction`), or a longer `max_return_time`."
+            )
+        s0 = section.project(first.y)
+    else:
+        s0 = section.project(y0)
+    if period_guess is None:
+        back = _return_time(flow, f, s0, params, section, t_max)
+        if not bool(back.found):
+            raise ValueError(
+                f"find_cycle: the trajectory from the section point {s0} did not return to "
+                f"the {where} within {max_return_time}: the section may not be crossed by the "
+                "orbit, or it settles to an equilibrium. Give `period_guess`, or "
+                "`transient=` to start from a simulation."
+            )
+        period_guess = back.t
+    period_guess = as_param(period_guess)
+    if not float(period_guess) > 0:
+        raise ValueError(f"find_cycle: `period_guess` must be positive, got {float(period_guess)}.")
+
+    u0 = jnp.concatenate([s0, period_guess[None]])
+    solver = optx.Newton(rtol=rtol, atol=atol)
+    t_lo = period_guess / _MIN_PERIOD_DIVISOR
+    t_hi = period_guess * max_period_factor
+    u, result, steps, residual, jac = _shoot(
+        flow, f, section, u0, params, solver, max_steps, t_lo, t_hi
+    )
+    s, period = u[:-1], u[-1]
+    speed = f(jnp.zeros((), dtype=s.dtype), s, params)
+    _check(u, result, residual, speed, section, float(period_guess), max_period_factor, flow,
+           rtol, atol)
+    amplitude = _amplitude(flow, f, s, period, params, amplitude_points)
+
+    monodromy = monodromy_from_jacobian(jac)
+    multipliers = floquet_multipliers(monodromy)
+    return Cycle(
+        y0=s,
+        period=period,
+        monodromy=monodromy,
+        multipliers=multipliers,
+        stable=is_stable(multipliers),
+        amplitude=amplitude,
+        params=params,
+        section=section,
+        flow=flow,
+        vector_field=f,
+        num_newton_steps=steps,
+        residual_norm=jnp.max(jnp.abs(residual)),
+    )
+
+
+def _check(u, result, residual, speed, section, period_guess, max_period_factor, flow, rtol,
+           atol):
+    u = np.asarray(u)
+    s, period = u[:-1], float(u[-1])
+    res = float(np.max(np.abs(np.asarray(residual))))
+    if not (np.all(np.isfinite(u)) and math.isfinite(res)):
+        raise RuntimeError(
+            "find_cycle: the shooting integration failed (NaN): the Flow's "
+            f"max_steps={flow.max_steps} was exceeded, or the solution blew up during Newton. "
+            "Try a better guess, a larger `Flow(max_steps=...)`, or an implicit solver for stiff "
+            "problems."
+        )
+    lo, hi = period_guess / _MIN_PERIOD_DIVISOR, max_period_factor * period_guess
+    if not lo * (1 + 1e-12) < period < hi * (1 - 1e-12):
+        raise RuntimeError(
+            f"find_cycle: the period ran away (from the guess {period_guess:.6g} to "
+            f"{period:.6g}); the cycle may be approaching a homoclinic orbit or an equilibrium, "
+            "or the guess is too far off."
+        )
+    scale = 1.0 + float(np.max(np.abs(s)))
+    speed = np.asarray(speed)
+    speed_norm = float(np.max(np.abs(speed)))
+    if speed_norm <= 1e-8 * scale:
+        raise ValueError(
+            f"find_cycle: Newton converged to an equilibrium (|f(s)| = {speed_norm:.2e} at "
+            f"s = {s}), a cycle of zero amplitude. Start further from the equilibrium, e.g. "
+            "from a simulation (`transient=`) or a larger-amplitude guess."
+        )
+    crossing_speed = float(speed[section.index]) * section.direction
+    if crossing_speed <= 0:
+        raise RuntimeError(
+            f"find_cycle: Newton converged to a periodic orbit (period {period:.6g}) at "
+            f"s = {s}, where it crosses the section against `direction={section.direction:+d}` "
+            f"(dy[{section.index}]/dt = {float(speed[section.index]):.3g}). The "
+            "guess is probably closer to another orbit; improve it or flip the direction."
+        )
+    if result != optx.RESULTS.successful:
+        raise RuntimeError(
+            f"find_cycle: Newton did not converge ({optx.RESULTS[result]}); final residual "
+            f"{res:.2e}, tolerance atol={atol:g}, rtol={rtol:g}. Loosen them if they are below "
+            "the integration tolerance, or improve the guess."
+        )

@@ -1,0 +1,119 @@
+"""Single shooting on a Poincare section: the residual map of the seed, eqs. (3)-(4)."""
+
+import diffrax as dfx
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .._custom_types import Array, Float, Lens, Params, VectorField
+from ..continuation._problem import AbstractContinuationProblem, set_param
+from ..stability._floquet import floquet_multipliers
+from ._flow import Flow
+from ._section import PoincareSection
+
+
+def shooting_residual(
+    flow: Flow, f: VectorField, section: PoincareSection, u: Array, params: Params
+) -> Array:
+    """`R(u) = concat(phi(T, s) - s, [s[index] - value])` for `u = concat(s, [T])`.
+
+    The first `n` equations are the residual map `Q(s) = phi(T, s) - s` of the seed, eq. (3),
+    with the return time `T` an unknown; the last is the phase condition that keeps `s` on the
+    section. A zero is a periodic orbit of period `T` through `s` (eq. (4)).
+
+    `d R / d u` is `[[M - I, f(phi(T, s))], [e_index^T, 0]]` with `M` the monodromy matrix; it
+    is nonsingular at a cycle whose trivial multiplier is simple and which crosses the
+    section transversally.
+    """
+    s, period = u[:-1], u[-1]
+    y_t = flow.flow(f, s, params, period)
+    return jnp.concatenate([y_t - s, section(s)[None]])
+
+
+def monodromy_from_jacobian(jac_u: Float[Array, "m m"]) -> Float[Array, "n n"]:
+    """`M = jac_u[:n, :n] + I`: the monodromy from the shooting Jacobian (`m = n + 1`)."""
+    n = jac_u.shape[0] - 1
+    return jac_u[:n, :n] + jnp.eye(n, dtype=jac_u.dtype)
+
+
+def orbit_amplitude(
+    flow: Flow, f: VectorField, s: Array, period, params: Params, num: int = 64
+) -> Float[Array, " n"]:
+    """`max_t |y_i(t)|` over one period of the orbit through `s`, for every component `i`.
+
+    One integration over `[0, T]` with dense output, sampled at `num + 1` points; around
+    each component's largest sample the extremum is refined by Newton's method on
+    `dy_i/dt = f_i(y(t)) = 0` along the dense interpolant (`d/dt f_i = grad f_i . f`).
+
+    **Returns:**
+
+    An array of shape `(n,)`; NaN if the integration failed.
+    """
+    ts = period * jnp.linspace(0.0, 1.0, num + 1)
+    sol = flow.solve(f, s, params, 0.0, period, saveat=dfx.SaveAt(ts=ts, dense=True))
+    ok = sol.result == dfx.RESULTS.successful
+    ys = sol.ys
+
+    def refine(i):
+        k = jnp.argmax(jnp.abs(ys[:, i]))
+        lo = ts[jnp.maximum(k - 1, 0)]
+        hi = ts[jnp.minimum(k + 1, num)]
+
+        def rate(t):
+            return f(t, sol.evaluate(t), params)[i]
+
+        def newton(_, t):
+            g, dg = jax.jvp(rate, (t,), (jnp.ones_like(t),))
+            step = jnp.where(jnp.abs(dg) > 0, g / jnp.where(dg == 0, 1.0, dg), 0.0)
+            return jnp.clip(t - step, lo, hi)
+
+        t_star = jax.lax.fori_loop(0, 4, newton, ts[k])
+        refined = jnp.abs(sol.evaluate(t_star)[i])
+        # The refined value may only raise the sampled maximum (a failed Newton step is
+        # clipped into the bracket and cannot lower it).
+        return jnp.maximum(jnp.abs(ys[k, i]), refined)
+
+    amp = jax.vmap(refine)(jnp.arange(s.shape[0]))
+    return jnp.where(ok, amp, jnp.nan)
+
+
+class CycleProblem(AbstractContinuationProblem):
+    """Periodic orbits of `f(t, y, params)` by single shooting, in the parameter `where(params)`.
+
+    The unknowns are `u = concat(s, [T])`: the state `s` on the Poincare section and the
+    return time `T`; `residual(u, p)` is `shooting_residual` at `params_at(p)` (size `n + 1`).
+
+    **Arguments:**
+
+    - `vector_field`: `f(t, y, params) -> dy/dt` (autonomous; `t` is passed through).
+    - `params`: any PyTree of float64 arrays.
+    - `where`: a lens selecting the scalar continuation parameter, as in `eqx.tree_at`.
+    - `section`: the `PoincareSection` (phase condition).
+    - `flow`: the `Flow` that integrates; its adjoint must allow forward mode.
+    - `amplitude_points`: samples per period for the `"amplitude"` observable.
+
+    `observe(u, p, jac_u)` returns `{"multipliers", "period", "amplitude"}`: the Floquet
+    multipliers come from the monodromy block of `jac_u` (no extra integration); the amplitude
+    costs one integration over a period.
+    """
+
+    vector_field: VectorField = eqx.field(static=True)
+    params: Params
+    where: Lens = eqx.field(static=True)
+    section: PoincareSection = PoincareSection()
+    flow: Flow = eqx.field(default_factory=Flow)
+    amplitude_points: int = eqx.field(default=64, static=True)
+
+    def params_at(self, p) -> Params:
+        return set_param(self.params, self.where, p)
+
+    def residual(self, u, p):
+        return shooting_residual(self.flow, self.vector_field, self.section, u, self.params_at(p))
+
+    def observe(self, u, p, jac_u):
+        s, period = u[:-1], u[-1]
+        mu = floquet_multipliers(monodromy_from_jacobian(jac_u))
+        amp = orbit_amplitude(
+            self.flow, self.vector_field, s, period, self.params_at(p), self.amplitude_points
+        )
+        return {"multipliers": mu, "period": period, "amplitude": amp}
