@@ -43,14 +43,14 @@ def test_centred_equilibrium(name):
 @pytest.mark.parametrize("name", MODELS)
 def test_mirror_symmetry(name):
     model = rv.load(name)
-    signs = model.layout.mirror_signs()
+    mirror = model.layout.mirror
     for seed in range(3):
         y = _random_state(model, seed)
         f = model.vector_field(0.0, y, model.params)
-        f_mirror = model.vector_field(0.0, signs * y, model.params)
+        f_mirror = model.vector_field(0.0, mirror(y), model.params)
         scale = np.max(np.abs(np.asarray(f)))
         assert scale > 1e-3  # the state is not trivially an equilibrium
-        np.testing.assert_allclose(np.asarray(f_mirror), np.asarray(signs * f),
+        np.testing.assert_allclose(np.asarray(f_mirror), np.asarray(mirror(f)),
                                    rtol=1e-10, atol=1e-10 * scale)
 
 

@@ -19,6 +19,7 @@ class StateLayout:
     - `internal`: names of first-order internal states, e.g. `("s_yd1",)`.
     - `even`: names (coordinates or internal states) that keep their sign under the mirror
         map `y -> -y` of the track (vertical and pitch motion); all others change sign.
+    - `swap`: pairs of states exchanged by the mirror map (left/right dampers).
 
     !!! example
 
@@ -33,6 +34,7 @@ class StateLayout:
     coordinates: tuple[str, ...]
     internal: tuple[str, ...] = ()
     even: tuple[str, ...] = ()
+    swap: tuple[tuple[str, str], ...] = ()
 
     def __post_init__(self):
         names = self.names
@@ -77,6 +79,15 @@ class StateLayout:
         """`+1`/`-1` per state: the mirror image of a motion `y` is `mirror_signs() * y`."""
         even = set(self.even) | {"d" + e for e in self.even}
         return jnp.asarray([1.0 if n in even else -1.0 for n in self.names])
+
+    def mirror(self, y):
+        """Mirror image of the state `y` under `y -> -y` of the track: sign flips of the odd
+        states and left/right exchange of the `swap` pairs."""
+        perm = list(range(self.size))
+        for a, b in self.swap:
+            ia, ib = self.index(a), self.index(b)
+            perm[ia], perm[ib] = ib, ia
+        return self.mirror_signs() * y[..., jnp.asarray(perm)]
 
     def zeros(self):
         return jnp.zeros(self.size, dtype=float)

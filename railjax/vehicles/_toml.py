@@ -134,8 +134,11 @@ def dict_to_module(cls, data: dict, classes: dict, path: str = ""):
             ann = hints.get(k)
             kwargs[k] = dict_to_module(ann if isinstance(ann, type) else None, v, classes,
                                        f"{path}.{k}" if path else k)
-        elif isinstance(v, str):
+        elif isinstance(v, str) or isinstance(v, bool):
             kwargs[k] = v
+        elif hints.get(k) in (float, int):
+            # Plain Python settings of strategies (e.g. a creep law's smoothing) stay Python.
+            kwargs[k] = hints[k](v)
         else:
             kwargs[k] = np.asarray(v, dtype=float)
     build = getattr(cls, "from_recipe", None)

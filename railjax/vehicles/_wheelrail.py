@@ -7,8 +7,10 @@ contact package's S1002/UIC60 tables and creep laws.
 """
 
 import abc
+from typing import NamedTuple
 
 import equinox as eqx
+import jax.numpy as jnp
 
 from .._custom_types import Array, Float
 from .._misc import as_param
@@ -32,6 +34,14 @@ class AbstractWheelRail(eqx.Module):
         - `load_left`, `load_right`: vertical wheel loads, N (laws with a fixed `mu N`
             ignore them).
         """
+
+
+class ConicalState(NamedTuple):
+    """Contact state of a conical wheelset: lateral shift, roll (rad) and rise (m)."""
+
+    y: jnp.ndarray
+    roll: jnp.ndarray
+    z: jnp.ndarray
 
 
 class ClosedFormWheelRail(AbstractWheelRail):
@@ -69,3 +79,14 @@ class ClosedFormWheelRail(AbstractWheelRail):
         eta = v_rel / speed - psi
         f_xi, f_eta = closed_form_creep(xi, eta, self.f11, self.f22, self.mu_n, self.saturation)
         return -2 * f_eta - self.flange.force(y_rel), -2 * self.half_gauge * f_xi
+
+    def kinematics(self, y_rel, v_rel):
+        """Conical wheels roll the wheelset by `lambda y / a` and do not lift it."""
+        k = self.conicity / self.half_gauge
+        zero = jnp.zeros_like(y_rel)
+        return ConicalState(y_rel, k * y_rel, zero), k * v_rel, zero
+
+    def forces_from_state(self, state, psi, v_rel, v_psi, speed, load_left, load_right,
+                          phi_track=0.0):
+        del phi_track
+        return self.forces(state.y, psi, v_rel, v_psi, speed, load_left, load_right)
