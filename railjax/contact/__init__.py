@@ -57,3 +57,24 @@ restoring, smoothed dead band).
 
 Plot: `plot_contact_geometry(ax, table, ...)` (matplotlib imported lazily).
 """
+
+from ._creep import (
+    AbstractCreepLaw as AbstractCreepLaw,
+    CreepForce as CreepForce,
+    LinearKalker as LinearKalker,
+    Polach as Polach,
+    ShenHedrickElkins as ShenHedrickElkins,
+    VermeulenJohnson as VermeulenJohnson,
+)
+from ._flange import FlangeContact as FlangeContact
+from ._geometry import ContactTable as ContactTable, contact_geometry as contact_geometry
+from ._hertz import hertz_coefficients as hertz_coefficients, hertz_semi_axes as hertz_semi_axes
+from ._kalker import kalker_coefficients as kalker_coefficients
+from ._profile import Profile as Profile
+from ._standard_profiles import s1002 as s1002, uic60 as uic60
+from ._state import (
+    AbstractContactGeometry as AbstractContactGeometry,
+    ConicalProfile as ConicalProfile,
+    ContactPoint as ContactPoint,
+    ContactState as ContactState,
+)

@@ -1,0 +1,306 @@
+"""Rigid wheelset-on-track contact geometry from real profiles, tabulated as a C2 spline in y.
+
+Model. The wheelset is a rigid body with two wheel profiles; the track two rigid rail profiles.
+For each lateral shift y, the wheelset's roll angle and height are found such that both wheels
+touch their rails (vertical gap zero) without penetration: rigid single-point contact, with
+the jumps of the contact point (tread to flange, seed Fig. 2). The vertical gap between a wheel
+point and the rail beneath it is minimised over a 0.1 mm grid of wheel points, refined by
+Newton's method on the splines; the roll angle solves `h_left = h_right` by Newton's method
+with the envelope-theorem derivative.
+
+Smoothing. The rigid results jump where the contact point jumps. The table is made C2 and
+usable in a vector field by convolving each tabulated quantity over y with a Gaussian of
+standard deviation `smoothing` (default 0.1 mm) before the cubic-spline fit. This is a
+transparent, explicit regularisation, not a quasi-elastic contact model (the seed's ref. [3]
+smooths by elastic penetration, which is better physics and left for later); quantities far
+from a jump are unchanged to O(smoothing^2).
+
+The lateral shift y is that of the wheelset's rail-level reference point P: the point midway
+between the wheels at the height of the (mean) tape circles. The roll is taken about P, so
+wheel and rail profiles shift against each other by exactly y (seed Fig. 2: "y is the lateral
+shift between wheel and rail"); the axle centre moves by `y - r0 sin(roll)`.
+"""
+
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._misc import check_float64
+from ._hertz import hertz_semi_axes
+from ._kalker import kalker_coefficients
+from ._profile import Profile
+from ._spline import UniformSpline, gaussian_smooth
+from ._state import (
+    NORMAL_LOAD_REF, POISSON_STEEL, YOUNG_STEEL, AbstractContactGeometry, ContactPoint,
+    ContactState,
+)
+
+_NEWTON_U = 3  # Newton steps on the contact point after the grid search
+_NEWTON_ROLL = 6  # Newton steps on the roll angle
+_SIDE_FIELDS = ContactPoint._fields
+_NUM_SIDE = len(_SIDE_FIELDS)
+NUM_CHANNELS = 2 * _NUM_SIDE + 3
+
+
+class _Side(eqx.Module):
+    """One wheel over one rail, in that side's outward axes (see `Profile`)."""
+
+    wheel: Profile
+    rail: Profile
+    tape: jax.Array  # lateral position of the tape circle from the track centre (m)
+    rail_pos: jax.Array  # lateral position of the rail head centre (m)
+    dz: jax.Array  # r_ref - r0 of this wheel (m)
+    r0: jax.Array
+
+
+def _gap_terms(side: _Side, shift, cphi, sphi, u):
+    x = side.tape + u
+    w = side.wheel(u) + side.dz
+    v = shift + cphi * x - sphi * w - side.rail_pos
+    return x, w, v
+
+
+def _side_contact(side: _Side, u_grid, shift, phi):
+    """Lowest wheel point over the rail for one side: gap h, dh/dphi and the contact point."""
+    cphi, sphi = jnp.cos(phi), jnp.sin(phi)
+    x, w, v = _gap_terms(side, shift, cphi, sphi, u_grid)
+    inside = (v > side.rail.y_min) & (v < side.rail.y_max)
+    gap = sphi * x + cphi * w - side.rail(v)
+    k = jnp.argmin(jnp.where(inside, gap, jnp.inf))
+    du = u_grid[1] - u_grid[0]
+    lo, hi = u_grid[k] - du, u_grid[k] + du
+
+    def newton(_, u):
+        w1, w2 = side.wheel.slope(u), side.wheel.spline(u, 2)
+        _, wv, vv = _gap_terms(side, shift, cphi, sphi, u)
+        r1, r2 = side.rail.slope(vv), side.rail.spline(vv, 2)
+        dv = cphi - sphi * w1
+        g1 = sphi + cphi * w1 - r1 * dv
+        g2 = cphi * w2 - r2 * dv * dv + r1 * sphi * w2
+        step = jnp.where(g2 > 0, g1 / jnp.where(g2 > 0, g2, 1.0), 0.0)
+        return jnp.clip(u - step, lo, hi)
+
+    u = jax.lax.fori_loop(0, _NEWTON_U, newton, u_grid[k])
+    x, w, v = _gap_terms(side, shift, cphi, sphi, u)
+    r1 = side.rail.slope(v)
+    h = sphi * x + cphi * w - side.rail(v)
+    dh = cphi * x - sphi * w + r1 * (sphi * x + cphi * w)
+    return h, dh, u, v, k
+
+
+def _solve_shift(left: _Side, right: _Side, u_left, u_right, y):
+    """Roll angle, height and both contact points at lateral shift y (rigid contact)."""
+
+    def residual(phi):
+        hl, dl, *_ = _side_contact(left, u_left, y, phi)
+        hr, dr, *_ = _side_contact(right, u_right, -y, -phi)
+        return hl - hr, dl + dr
+
+    def newton(_, phi):
+        f, df = residual(phi)
+        return phi - f / df
+
+    phi = jax.lax.fori_loop(0, _NEWTON_ROLL, newton, jnp.zeros_like(y))
+    hl, _, ul, vl, kl = _side_contact(left, u_left, y, phi)
+    _, _, ur, vr, kr = _side_contact(right, u_right, -y, -phi)
+    return phi, -hl, (ul, vl, kl), (ur, vr, kr)
+
+
+def _point_data(left: _Side, right: _Side, ul, vl, ur, vr, normal_load, young, poisson_ratio):
+    """Rolling radius, angles, curvatures, Hertz semi-axes and Kalker coefficients, both sides.
+
+    The Hertz and Kalker evaluations run once on the stacked sides (one compiled copy).
+    """
+
+    def geometry(side, u, v):
+        w1, w2 = side.wheel.slope(u), side.wheel.spline(u, 2)
+        r1, r2 = side.rail.slope(v), side.rail.spline(v, 2)
+        radius = side.r0 - side.wheel(u)
+        curv_w = w2 / (1.0 + w1 * w1) ** 1.5
+        curv_r = -r2 / (1.0 + r1 * r1) ** 1.5
+        # Rolling-direction curvature of the wheel: cos(angle to the axle) / r (rail straight).
+        curv_x = jnp.cos(jnp.arctan(w1)) / radius
+        return radius, jnp.arctan(r1), curv_w, curv_r, curv_x
+
+    gl, gr = geometry(left, ul, vl), geometry(right, ur, vr)
+    radius, angle, curv_w, curv_r, curv_x = (jnp.concatenate([p, q]) for p, q in zip(gl, gr))
+    a, b = hertz_semi_axes(curv_x, curv_w + curv_r, normal_load, young, poisson_ratio)
+    c11, c22, c23, c33 = kalker_coefficients(a / b, poisson_ratio)
+    u, v = jnp.concatenate([ul, ur]), jnp.concatenate([vl, vr])
+    out = jnp.stack([radius, angle, u, v, curv_w, curv_r, a, b, c11, c22, c23, c33], axis=-1)
+    n = ul.shape[0]
+    return out[:n], out[n:]
+
+
+@eqx.filter_jit
+def _build(left: _Side, right: _Side, y, normal_load, young, poisson_ratio):
+    u_left = left.wheel.y_min + left.wheel.spline.h * jnp.arange(left.wheel.spline.num_knots)
+    u_right = right.wheel.y_min + right.wheel.spline.h * jnp.arange(right.wheel.spline.num_knots)
+
+    def one(yi):
+        return _solve_shift(left, right, u_left, u_right, yi)
+
+    phi, z, (ul, vl, kl), (ur, vr, kr) = jax.lax.map(one, y, batch_size=128)
+    pl, pr = _point_data(left, right, ul, vl, ur, vr, normal_load, young, poisson_ratio)
+    extra = jnp.stack([pl[:, 0] - pr[:, 0], phi, z], axis=-1)
+    return jnp.concatenate([pl, pr, extra], axis=-1), jnp.stack([kl, kr], axis=-1)
+
+
+class ContactTable(AbstractContactGeometry):
+    """Tabulated rigid contact geometry of a wheelset on a track, C2 in the lateral shift y.
+
+    Built by `contact_geometry`. Calling `table(y)` evaluates one multi-channel cubic spline
+    (O(1): one index, one gather) and returns a `ContactState`; `y` is clipped to the table's
+    range. The raw (unsmoothed) rigid results are kept in `y` and `raw` for plots and for
+    `equivalent_conicity`.
+
+    **Fields:**
+
+    - `spline`: the smoothed channels; `y`, `raw`: grid (m) and raw channels.
+    - `smoothing`: Gaussian smoothing width (m) used.
+    - `normal_load`, `young`, `poisson_ratio`: material and reference load of a, b.
+    - `left`, `right`: the profiles and their placement (for plotting).
+    """
+
+    spline: UniformSpline
+    y: jax.Array
+    raw: jax.Array
+    smoothing: float = eqx.field(static=True)
+    normal_load: jax.Array
+    young: jax.Array
+    poisson_ratio: jax.Array
+    left: _Side
+    right: _Side
+
+    def _unpack(self, values) -> ContactState:
+        def point(offset):
+            return ContactPoint(*(values[..., offset + i] for i in range(_NUM_SIDE)))
+
+        n = 2 * _NUM_SIDE
+        return ContactState(point(0), point(_NUM_SIDE), values[..., n], values[..., n + 1],
+                            values[..., n + 2])
+
+    def __call__(self, y) -> ContactState:
+        return self._unpack(self.spline(jnp.asarray(y, dtype=float)))
+
+    def rigid(self) -> ContactState:
+        """The raw rigid-contact results at the grid `self.y` (with their jumps)."""
+        return self._unpack(self.raw)
+
+
+def _pair(x, name):
+    if isinstance(x, (tuple, list)):
+        if len(x) != 2:
+            raise ValueError(f"{name}: expected one value or a (left, right) pair, got {x!r}")
+        return tuple(x)
+    return x, x
+
+
+def _gauge_point(rail: Profile) -> float:
+    """Innermost point 14 mm below the top of the head (on the spline, if not stored)."""
+    if rail.gauge_y is not None:
+        return float(rail.gauge_y)
+    yk, zk = rail.points()
+    top = int(np.argmax(zk))
+    level = zk[top] - 0.014
+    below = np.nonzero(zk[: top + 1] < level)[0]
+    if below.size == 0:
+        raise ValueError("rail profile does not reach 14 mm below its top on the gauge side "
+                         "(y < 0): cannot place it at the track gauge; pass gauge_y")
+    i = below[-1]
+    return float(yk[i] + (level - zk[i]) / (zk[i + 1] - zk[i]) * (yk[i + 1] - yk[i]))
+
+
+def contact_geometry(wheel, rail, *, gauge=1.435, flange_back=1.360, r0=0.46, y=None,
+                     tape_offset=0.070, smoothing=1e-4, normal_load=NORMAL_LOAD_REF,
+                     young=YOUNG_STEEL, poisson_ratio=POISSON_STEEL) -> ContactTable:
+    """Rigid contact geometry of a wheelset on a straight track, as a smooth `ContactTable`.
+
+    Placement: the rail profiles' gauge points (14 mm below the top of the head) sit at
+    `+-gauge/2`; the wheels' flange backs at `+-flange_back/2`, their tape circles `tape_offset`
+    further out. See the module docstring for the contact model and the smoothing.
+
+    **Arguments:**
+
+    - `wheel`, `rail`: a `Profile` each, or a `(left, right)` pair of them.
+    - `gauge`: track gauge (m), 1.435 standard gauge.
+    - `flange_back`: back-to-back distance of the wheels (m), 1.360 (EN 13260).
+    - `r0`: nominal (tape-circle) rolling radius (m), or a `(left, right)` pair.
+    - `y`: lateral shifts (m), a uniform increasing grid; default +-12 mm at 0.01 mm.
+    - `tape_offset`: tape circle to flange back (m), 0.070 in EN 13715.
+    - `smoothing`: Gaussian smoothing width (m) of the jumps; 0 disables it. Must be 0 or at
+      least the y spacing.
+    - `normal_load`: reference wheel load (N) for the Hertz semi-axes.
+    - `young`, `poisson_ratio`: elastic constants of wheel and rail (Pa, -).
+
+    **Returns:**
+
+    A `ContactTable`.
+
+    **Raises:**
+
+    `ValueError` on bad arguments, or "profile does not meet the rail" when, at some shift,
+    the contact falls at the end of a profile or no wheel point lies over the rail.
+    """
+    check_float64("contact_geometry")
+    wheels, rails = _pair(wheel, "wheel"), _pair(rail, "rail")
+    radii = _pair(r0, "r0")
+    for p, kind, name in ((wheels, "wheel", "wheel"), (rails, "rail", "rail")):
+        for q in p:
+            if not isinstance(q, Profile):
+                raise ValueError(f"{name} must be a Profile (or a pair), got {type(q).__name__}")
+            if q.kind != kind:
+                raise ValueError(f"{name}: got a {q.kind} profile where a {kind} is needed")
+    if not all(0.1 < float(r) < 1.0 for r in radii):
+        raise ValueError(f"r0 must be in (0.1, 1.0) m, got {radii}")
+    if not 0.5 < flange_back < gauge < 2.0:
+        raise ValueError(f"need 0.5 < flange_back < gauge < 2, got {flange_back}, {gauge}")
+    if y is None:
+        y = np.linspace(-0.012, 0.012, 2401)
+    y = np.asarray(y, dtype=float)
+    if y.ndim != 1 or y.size < 5 or not np.all(np.isfinite(y)):
+        raise ValueError("y must be a finite 1-D grid of at least 5 shifts")
+    spacing = (y[-1] - y[0]) / (y.size - 1)
+    if not spacing > 0 or np.max(np.abs(np.diff(y) - spacing)) > 1e-9 * max(1.0, spacing * 1e6):
+        raise ValueError("y must be uniformly spaced and increasing")
+    if smoothing < 0 or (0 < smoothing < spacing):
+        raise ValueError(f"smoothing ({smoothing} m) must be 0 or at least the y spacing "
+                         f"({spacing} m)")
+    r_ref = 0.5 * (float(radii[0]) + float(radii[1]))
+    tape = 0.5 * flange_back + tape_offset
+
+    def side(w, r, rad):
+        return _Side(w, r, jnp.asarray(tape, dtype=float),
+                     jnp.asarray(0.5 * gauge - _gauge_point(r), dtype=float),
+                     jnp.asarray(r_ref - float(rad), dtype=float), jnp.asarray(rad, dtype=float))
+
+    left, right = side(wheels[0], rails[0], radii[0]), side(wheels[1], rails[1], radii[1])
+    yj = jnp.asarray(y)
+    args = [jnp.asarray(v, dtype=float) for v in (normal_load, young, poisson_ratio)]
+    raw, knots = _build(left, right, yj, *args)
+    _check_contact(np.asarray(raw), np.asarray(knots), left, right, y)
+    smooth = gaussian_smooth(raw, spacing, float(smoothing))
+    spline = UniformSpline.fit(y[0], spacing, smooth)
+    return ContactTable(spline, yj, raw, float(smoothing), *args, left, right)
+
+
+def _check_contact(raw, knots, left, right, y):
+    """Raise if a contact sits at the end of a profile (the profiles do not meet properly)."""
+    if not np.all(np.isfinite(raw)):
+        bad = y[np.nonzero(~np.all(np.isfinite(raw), axis=1))[0][0]]
+        raise ValueError(f"profile does not meet the rail at y = {bad:.6g} m "
+                         "(no wheel point above the rail head)")
+    for j, (side, name) in enumerate(((left, "left"), (right, "right"))):
+        n_w = side.wheel.spline.num_knots
+        at_end = (knots[:, j] <= 0) | (knots[:, j] >= n_w - 1)
+        v = raw[:, j * _NUM_SIDE + 3]
+        step = float(side.rail.spline.h)
+        at_end |= (v <= float(side.rail.y_min) + 2 * step) | (v >= float(side.rail.y_max) - 2 * step)
+        if np.any(at_end):
+            bad = y[np.nonzero(at_end)[0][0]]
+            raise ValueError(f"profile does not meet the rail: at y = {bad:.6g} m the {name} "
+                             "contact falls at the end of the wheel or rail profile (extend "
+                             "the profiles or reduce the y range)")
