@@ -123,3 +123,25 @@ def first_lyapunov(problem: AbstractContinuationProblem, u, p, omega, q):
         + jnp.vdot(pv, _multilinear(b_form, qbar, h20))
     )
     return term.real / (2.0 * omega)
+
+
+def hopf_transversality(problem: AbstractContinuationProblem, u, p, omega, q):
+    """`d Re(lambda) / dp` of the critical eigenvalue along the equilibrium branch at a Hopf point.
+
+    First-order perturbation: `lambda' = p^H (dA/dp) q / p^H q` with the total derivative of
+    `A = G_u(u(p), p)` along the branch, `du/dp = -G_u^{-1} G_p`.
+    """
+    a_mat = jax.jacfwd(lambda x: problem.residual(x, p))(u)
+    g_p = jax.jvp(lambda pp: problem.residual(u, pp), (p,), (jnp.ones_like(p),))[1]
+    du = -jnp.linalg.solve(a_mat, g_p)
+
+    def a_times(v, eps):
+        return jax.jvp(lambda x: problem.residual(x, p + eps), (u + eps * du,), (v,))[1]
+
+    def d_a(v):
+        return jax.jvp(lambda e: a_times(v, e), (jnp.zeros_like(p),), (jnp.ones_like(p),))[1]
+
+    ev, vecs = jnp.linalg.eig(a_mat.T)
+    pv = vecs[:, jnp.argmin(jnp.abs(ev + 1j * omega))]
+    daq = d_a(q.real) + 1j * d_a(q.imag)
+    return (jnp.vdot(pv, daq) / jnp.vdot(pv, q)).real

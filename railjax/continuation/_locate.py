@@ -44,8 +44,9 @@ def _jvp_u(problem, u, p, v):
 
 
 def _vjp_u(problem, u, p, w):
-    _, pull = jax.vjp(lambda uu: problem.residual(uu, p), u)
-    return pull(w)[0]
+    # `G_u^T w` through a dense forward-mode Jacobian: shooting residuals integrate with
+    # diffrax's ForwardMode adjoint, which refuses reverse mode, and systems here are small.
+    return jax.jacfwd(lambda uu: problem.residual(uu, p))(u).T @ w
 
 
 def locate_fold(problem: AbstractContinuationProblem, u0, p0, v0, *,

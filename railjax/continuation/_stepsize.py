@@ -28,7 +28,7 @@ class NewtonCountStepSize(eqx.Module):
     ds: float = 0.05
     ds_min: float = 1e-6
     ds_max: float = 0.5
-    target: int = 4
+    target: int = 5
     grow: float = 1.5
     shrink: float = 0.5
 

@@ -1,0 +1,385 @@
+"""`continue_cycles`: branches of limit cycles by shooting, from a cycle or from a Hopf point.
+
+The pseudo-arclength core (`railjax.continuation`) follows `CycleProblem`, whose unknowns are
+the state on the Poincare section and the period. Along the branch the Floquet multipliers come
+from the monodromy block of the Jacobian that the tangent needs anyway. Special points:
+
+- `fold` (saddle-node of cycles; the nonlinear critical speed of a railway vehicle): `dp/ds`
+  changes sign; located on the fold system of the shooting residual (`locate_fold`), i.e.
+  Newton on `(s, T, p, v)` with the second derivatives of the flow by nested forward mode;
+- `branch_point`: the bordered determinant changes sign; Moore's system;
+- `period_doubling`: a real multiplier crosses -1 (`det(M + I)` changes sign);
+- `neimark_sacker`: a complex pair crosses the unit circle.
+
+Period doubling and Neimark-Sacker points are located by a secant iteration in `p` on the
+critical multiplier (`|mu| - 1` or `mu + 1`), each iterate a fully corrected cycle.
+
+Branch switching at a Hopf point (which the seed could not do for its unstable branch) uses
+the normal form: near the Hopf point the cycle is `u* + 2 Re(z q e^{i omega t})` with
+`|z|^2 = -(p - p*) Re(lambda'(p*)) / (omega l1)` (Kuznetsov 2004, sec. 3.5).
+"""
+
+import dataclasses
+
+import diffrax as dfx
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from .._custom_types import Array, Lens, Params, VectorField
+from .._misc import check_finite_tree, check_float64
+from .._results import RESULTS
+from ..continuation._branch import SpecialPoint
+from ..continuation._driver import RawBranch, continuation
+from ..continuation._hopf import hopf_transversality
+from ..continuation._locate import locate_branch_point, locate_fold
+from ..continuation._palc import PALC
+from ..continuation._problem import EquilibriumProblem, StableLens, check_lens
+from ..continuation._stepsize import NewtonCountStepSize
+from ..stability._floquet import nontrivial_multipliers
+from ._cycle import Cycle
+from ._flow import Flow
+from ._section import PoincareSection
+from ._shooting import CycleProblem, monodromy_from_jacobian
+
+
+@dataclasses.dataclass(frozen=True)
+class CycleSpecialPoint:
+    """A special point of a cycle branch (host side).
+
+    **Fields:** `kind` ("fold", "period_doubling", "neimark_sacker", "branch_point"), `p`,
+    `y0` (point on the section), `period`, `index` (last branch point before it),
+    `multiplier` (the critical Floquet multiplier, complex), `converged`, `precision`
+    (residual of the extended system, or the last secant step in `p`).
+    """
+
+    kind: str
+    p: float
+    y0: np.ndarray
+    period: float
+    index: int
+    multiplier: complex = complex("nan")
+    converged: bool = True
+    precision: float = float("nan")
+
+
+class CycleBranch(eqx.Module):
+    """A branch of periodic orbits.
+
+    `p` `(k,)`, `period` `(k,)`, `y0` `(k, n)` (points on the section), `amplitude` `(k, n)`
+    (`max_t |y_i(t)|` over the orbit), `multipliers` `(k, n)` complex (sorted by decreasing
+    modulus, the trivial one included), `stable` `(k,)`, `n_unstable` `(k,)` (nontrivial
+    multipliers outside the unit circle), `special_points` (a tuple of `CycleSpecialPoint`),
+    `result`, and the objects it was computed with (`section`, `flow`).
+    """
+
+    p: Array
+    period: Array
+    y0: Array
+    amplitude: Array
+    multipliers: Array
+    stable: Array
+    n_unstable: Array
+    newton_iterations: Array
+    num_points: Array
+    num_steps: Array
+    result: RESULTS
+    special_points: tuple = eqx.field(static=True)
+    section: PoincareSection
+    flow: Flow
+
+    def fold_points(self):
+        return [s for s in self.special_points if s.kind == "fold"]
+
+
+# -- starting from a Hopf point --------------------------------------------------------------
+
+
+def _hopf_start(f, hopf: SpecialPoint, params, where, p_span, amplitude):
+    """Predicted first cycle `(s0, T0, p_guess, section, direction)` from a Hopf point."""
+    if hopf.kind != "hopf":
+        raise ValueError(f"continue_cycles needs a Hopf point or a Cycle, got a {hopf.kind!r}")
+    u_star = jnp.asarray(hopf.y)
+    p_star = jnp.asarray(hopf.p)
+    omega = float(hopf.omega)
+    q = jnp.asarray(hopf.eigenvector)
+    q = q / jnp.linalg.norm(q)
+    eq = EquilibriumProblem(f, params, where)
+    dre = float(hopf_transversality(eq, u_star, p_star, jnp.asarray(omega), q))
+    l1 = float(hopf.lyapunov)
+    span = float(p_span[1] - p_span[0])
+    if np.isfinite(l1) and abs(l1) > 1e-12 and np.isfinite(dre) and abs(dre) > 1e-12:
+        side = -np.sign(l1 * dre)  # the side of p* on which cycles exist
+        if amplitude is None:
+            dp = 0.02 * span
+            z2 = dp * abs(dre) / (omega * abs(l1))
+        else:
+            z2 = (amplitude / 2.0) ** 2
+            dp = z2 * omega * abs(l1) / abs(dre)
+        p_guess = float(hopf.p) + side * dp
+    else:
+        side = 1.0
+        z2 = (1e-3 if amplitude is None else amplitude / 2.0) ** 2
+        p_guess = float(hopf.p)
+    z = np.sqrt(z2)
+    # Section through the equilibrium in the component that oscillates most, crossed upwards:
+    # rotate q so that Re(q_i) = 0 with d/dt Re(q_i e^{i w t}) > 0, i.e. q_i = -i |q_i|.
+    i = int(jnp.argmax(jnp.abs(q)))
+    q = q * (-1j * jnp.abs(q[i]) / q[i])
+    s0 = u_star + 2.0 * z * q.real
+    section = PoincareSection(index=i, value=float(u_star[i]), direction=1)
+    return s0, 2 * np.pi / omega, p_guess, section, int(side)
+
+
+# -- locating period doubling / Neimark-Sacker by a secant on the critical multiplier -------
+
+
+@eqx.filter_jit
+def _correct_fixed_p(problem: CycleProblem, u0, p, newton, max_steps: int):
+    sol = optx.root_find(lambda u, a: problem.residual(u, p), newton, u0, max_steps=max_steps,
+                         throw=False)
+    jac = jax.jacfwd(lambda u: problem.residual(u, p))(sol.value)
+    mu = jnp.linalg.eigvals(monodromy_from_jacobian(jac))
+    ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(sol.value))
+    return sol.value, mu, ok
+
+
+def _pd_test(mu):
+    mu = np.asarray(mu)
+    real = np.abs(mu.imag) < 1e-7 * (1 + np.abs(mu))
+    if not np.any(real):
+        return np.nan, np.nan
+    k = np.argmin(np.where(real, np.abs(mu + 1), np.inf))
+    return float(mu[k].real + 1.0), complex(mu[k])
+
+
+def _ns_test(mu):
+    mu = np.asarray(mu)
+    cplx = mu.imag > 1e-7 * (1 + np.abs(mu))
+    if not np.any(cplx):
+        return np.nan, np.nan
+    k = np.argmin(np.where(cplx, np.abs(np.abs(mu) - 1), np.inf))
+    return float(np.abs(mu[k]) - 1.0), complex(mu[k])
+
+
+def _secant_locate(problem, raw, i, test, newton, max_iter=30):
+    """Regula falsi (Illinois) in `p` between branch points `i` and `i + 1`."""
+    pa, pb = float(raw.p[i]), float(raw.p[i + 1])
+    ua, ub = np.asarray(raw.u[i]), np.asarray(raw.u[i + 1])
+    fa, _ = test(raw.observed["multipliers"][i])
+    fb, _ = test(raw.observed["multipliers"][i + 1])
+    if not (np.isfinite(fa) and np.isfinite(fb)) or fa * fb > 0:
+        return None
+    mult, side, step = complex("nan"), 0, np.inf
+    u_c, p_c, ok = ub, pb, False
+    for _ in range(max_iter):
+        t = fa / (fa - fb)
+        p_c = pa + t * (pb - pa)
+        u_guess = ua + t * (ub - ua)
+        u_c, mu, ok_c = _correct_fixed_p(problem, jnp.asarray(u_guess), jnp.asarray(p_c),
+                                         newton, 30)
+        if not bool(ok_c):
+            break
+        fc, mult = test(mu)
+        step = min(abs(p_c - pa), abs(p_c - pb))
+        if fc * fb < 0:
+            pa, ua, fa = pb, ub, fb
+            side = 0
+        else:
+            fa = fa / 2 if side == 1 else fa  # Illinois modification
+            side = 1
+        pb, ub, fb = p_c, np.asarray(u_c), fc
+        ok = True
+        if abs(fc) < 1e-12 or step < 1e-12 * max(1.0, abs(p_c)):
+            break
+    return p_c, np.asarray(u_c), mult, ok, step
+
+
+# -- the driver ------------------------------------------------------------------------------
+
+
+def _finalize(problem: CycleProblem, alg: PALC, raw: RawBranch, events, locate_newton):
+    k = int(raw.num_points)
+    n = raw.u.shape[1] - 1
+    mu = np.asarray(raw.observed["multipliers"][:k])
+    n_unst = np.array([int(np.sum(np.abs(np.asarray(nontrivial_multipliers(jnp.asarray(m))))
+                                  > 1.0)) for m in mu], dtype=int)
+    special = []
+    tau_p = np.asarray(raw.tests[:k, 0])
+    det = np.asarray(raw.tests[:k, 1])
+    for i in range(k - 1):
+        found = []
+        if "fold" in events and tau_p[i] * tau_p[i + 1] < 0:
+            found.append("fold")
+        if "branch_point" in events and det[i] * det[i + 1] < 0:
+            found.append("branch_point")
+        for kind, test in (("period_doubling", _pd_test), ("neimark_sacker", _ns_test)):
+            if kind in events:
+                a, _ = test(mu[i])
+                b, _ = test(mu[i + 1])
+                if np.isfinite(a) and np.isfinite(b) and a * b < 0:
+                    found.append(kind)
+        for kind in found:
+            sp = _locate_one(problem, alg, raw, i, kind, locate_newton, n)
+            if sp is not None:
+                special.append(sp)
+    return n_unst, tuple(special)
+
+
+_locate_fold_jit = eqx.filter_jit(locate_fold)
+_locate_bp_jit = eqx.filter_jit(locate_branch_point)
+_jacobian_jit = eqx.filter_jit(lambda alg, problem, u, p: alg.jacobian(problem, u, p))
+
+
+def _locate_one(problem, alg, raw, i, kind, newton, n):
+    if kind in ("fold", "branch_point"):
+        col = 0 if kind == "fold" else 1
+        a, b = float(raw.tests[i, col]), float(raw.tests[i + 1, col])
+        t = a / (a - b)
+        u0 = raw.u[i] + t * (raw.u[i + 1] - raw.u[i])
+        p0 = raw.p[i] + t * (raw.p[i + 1] - raw.p[i])
+        jac = _jacobian_jit(alg, problem, u0, p0)[:, :-1]
+        uu, _, vh = jnp.linalg.svd(jac)
+        if kind == "fold":
+            loc = _locate_fold_jit(problem, u0, p0, vh[-1], newton=newton)
+        else:
+            loc = _locate_bp_jit(problem, u0, p0, uu[:, -1], newton=newton)
+        u = np.asarray(loc.u)
+        jac_loc = _jacobian_jit(alg, problem, loc.u, loc.p)[:, :-1]
+        mult = np.linalg.eigvals(np.asarray(monodromy_from_jacobian(jac_loc)))
+        nontriv = np.asarray(nontrivial_multipliers(jnp.asarray(mult)))
+        crit = complex(nontriv[np.argmin(np.abs(nontriv - 1.0))]) if nontriv.size else np.nan
+        return CycleSpecialPoint(kind, float(loc.p), u[:n], float(u[n]), i, crit,
+                                 bool(loc.converged), float(loc.precision))
+    test = _pd_test if kind == "period_doubling" else _ns_test
+    out = _secant_locate(problem, raw, i, test, newton)
+    if out is None:
+        return None
+    p_c, u_c, mult, ok, step = out
+    return CycleSpecialPoint(kind, float(p_c), u_c[:n], float(u_c[n]), i, mult, bool(ok),
+                             float(step))
+
+
+def continue_cycles(
+    f: VectorField,
+    start,
+    params: Params,
+    where: Lens,
+    *,
+    p_span,
+    section: PoincareSection | None = None,
+    flow: Flow | None = None,
+    amplitude: float | None = None,
+    ds: float = 0.1,
+    ds_max: float = 1.0,
+    max_steps: int = 100,
+    direction: int | None = None,
+    algorithm: PALC | None = None,
+    u_scale: float | None = None,
+    p_scale: float | None = None,
+    events=("fold", "period_doubling", "neimark_sacker", "branch_point"),
+    callback=None,
+    progress: bool = False,
+) -> CycleBranch:
+    """Follow a branch of limit cycles of `f(t, y, params)` in the parameter `where(params)`.
+
+    **Arguments:**
+
+    - `f`: autonomous vector field `f(t, y, params)`.
+    - `start`: a `Cycle` (from `find_cycle`), or a Hopf `SpecialPoint` from
+      `continue_equilibria` (branch switching: the first cycle is predicted from the critical
+      eigenvector, the frequency and the first Lyapunov coefficient, on the side of the Hopf
+      point where cycles exist).
+    - `params`: PyTree of float64 arrays; the start parameter comes from `start` (Hopf) or
+      from `params` (cycle).
+    - `where`: a lens selecting the scalar continuation parameter.
+    - `p_span`: `(p_min, p_max)`.
+    - `section`: the Poincare section (default: the cycle's own, or through the equilibrium
+      in its most oscillating component for a Hopf start).
+    - `flow`: the `Flow` (default: the cycle's own, else `Flow(rtol=1e-10, atol=1e-12)`).
+    - `amplitude`: for a Hopf start, the amplitude of the first predicted cycle (default:
+      the amplitude at 2 % of `p_span` away from the Hopf point by the normal form).
+    - `ds`, `ds_max`, `max_steps`, `direction`, `algorithm`: as in `continue_equilibria`;
+      `direction` defaults to away from the Hopf point, else to increasing `p`.
+    - `u_scale`, `p_scale`: arclength scaling (defaults: the start cycle's amplitude and a
+      tenth of `p_span`).
+    - `events`: the special points to detect and locate.
+    - `callback`, `progress`: as in `continue_equilibria`.
+
+    **Returns:** a `CycleBranch`.
+
+    **Raises:** `ValueError` for bad input or when the start cannot be corrected to a cycle
+    (for example a guess that collapses onto the equilibrium).
+    """
+    check_float64("continue_cycles")
+    check_finite_tree(params, "params")
+    p_span = np.asarray(p_span, dtype=float)
+    if p_span.shape != (2,) or p_span[0] >= p_span[1]:
+        raise ValueError(f"p_span must be (p_min, p_max) with p_min < p_max, got {p_span}")
+    check_lens(params, where)
+    if isinstance(start, Cycle):
+        s0, t0 = start.y0, start.period
+        section = start.section if section is None else section
+        flow = start.flow if flow is None else flow
+        p0 = float(where(params))
+        side = 1 if direction is None else direction
+        amp0 = float(jnp.max(start.amplitude))
+    elif isinstance(start, SpecialPoint):
+        s0, t0, p0, hop_section, side = _hopf_start(f, start, params, where, p_span, amplitude)
+        section = hop_section if section is None else section
+        side = side if direction is None else direction
+        amp0 = float(jnp.max(jnp.abs(s0 - jnp.asarray(start.y)))) or 1.0
+    else:
+        raise ValueError(f"start must be a Cycle or a Hopf SpecialPoint, got {type(start)}")
+    if flow is None:
+        flow = Flow(rtol=1e-10, atol=1e-12)
+    if not (p_span[0] <= p0 <= p_span[1]):
+        raise ValueError(f"the start parameter {p0} lies outside p_span {tuple(p_span)}")
+    section.check_index(int(jnp.shape(s0)[0]))
+    u0 = jnp.concatenate([jnp.asarray(s0, dtype=float), jnp.asarray(t0, dtype=float)[None]])
+    params = eqx.tree_at(where, params, jnp.asarray(p0, dtype=float))
+    problem = CycleProblem(f, params, StableLens(where), section, flow)
+    if algorithm is None:
+        algorithm = PALC(
+            corrector=optx.Newton(rtol=1e-9, atol=1e-9),
+            stepsize=NewtonCountStepSize(ds=ds, ds_min=1e-6 * ds, ds_max=ds_max),
+            u_scale=u_scale if u_scale is not None else max(amp0, 1e-12),
+            p_scale=p_scale if p_scale is not None else float(p_span[1] - p_span[0]) / 10,
+        )
+    raw = continuation(problem, algorithm, u0, jnp.asarray(p0, dtype=float), p_span=p_span,
+                       max_steps=max_steps, direction=side, callback=callback,
+                       progress=progress)
+    k = int(raw.num_points)
+    if k == 0:
+        raise ValueError(
+            f"could not correct the start to a cycle at p = {p0}: Newton on the shooting "
+            "residual did not converge (try a smaller `amplitude`, another `section`, or a "
+            "tighter `flow`)"
+        )
+    amp = np.asarray(raw.observed["amplitude"][:k])
+    n = u0.shape[0] - 1
+    if np.all(np.max(amp, axis=1) < 1e-9):
+        raise ValueError("the branch collapsed onto the equilibrium (zero amplitude)")
+    n_unst, special = _finalize(problem, algorithm, raw, tuple(events),
+                                optx.Newton(rtol=1e-11, atol=1e-11))
+    return CycleBranch(
+        p=raw.p[:k],
+        period=raw.u[:k, n],
+        y0=raw.u[:k, :n],
+        amplitude=raw.observed["amplitude"][:k],
+        multipliers=raw.observed["multipliers"][:k],
+        stable=jnp.asarray(n_unst == 0),
+        n_unstable=jnp.asarray(n_unst),
+        newton_iterations=raw.num_newton[:k],
+        num_points=raw.num_points,
+        num_steps=raw.num_steps,
+        result=raw.result,
+        special_points=special,
+        section=section,
+        flow=flow,
+    )
+
+
+del dfx

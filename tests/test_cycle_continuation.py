@@ -1,0 +1,156 @@
+"""Continuation of limit cycles: branch switching at Hopf, folds of cycles, PD and NS points."""
+
+import diffrax as dfx
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import railjax as rj
+from helpers import (
+    hopf_cartesian,
+    roessler_field,
+    roessler_params,
+    stiff_cycle,
+    stiff_hopf_field,
+    subcritical_cycle,
+    subcritical_params,
+    supercritical_cycle,
+    supercritical_params,
+)
+
+
+def mu_lens(p):
+    return p["mu"]
+
+
+def nontrivial(mult):
+    mult = np.asarray(mult)
+    k = np.argmin(np.abs(mult - 1))
+    return np.delete(mult, k)
+
+
+def _hopf(field, y0, params):
+    br = rj.continue_equilibria(field, y0, params, mu_lens, p_span=(-0.5, 0.5), ds=0.07,
+                                ds_max=0.1)
+    (h,) = br.hopf_points()
+    return h
+
+
+def check_subcritical_branch(cb, multipliers=True):
+    """Every point against the exact cycle of its branch (r^2 < 1 unstable, > 1 stable)."""
+    r = np.asarray(cb.amplitude[:, 0])
+    for k, mu in enumerate(np.asarray(cb.p)):
+        branch = "unstable" if r[k] < 1 else "stable"
+        exact = subcritical_cycle(mu, branch)
+        assert abs(r[k] - exact["r"]) < 1e-6, (k, mu)
+        assert abs(float(cb.period[k]) - exact["period"]) < 1e-7
+        lead = nontrivial(cb.multipliers[k])
+        lead = lead[np.argmax(np.abs(lead))]
+        if multipliers and abs(mu + 1) > 1e-3:  # away from the fold: well conditioned
+            assert abs(lead - exact["multiplier"]) < 1e-5 * max(1.0, exact["multiplier"])
+            assert bool(cb.stable[k]) == (branch == "stable")
+
+
+def test_subcritical_from_hopf_through_fold():
+    params = subcritical_params(-0.5)
+    h = _hopf(hopf_cartesian, jnp.zeros(2), params)
+    assert h.lyapunov > 0
+    flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
+    cb = rj.continue_cycles(hopf_cartesian, h, params, mu_lens, p_span=(-1.2, -0.02),
+                            flow=flow, max_steps=80)
+    assert cb.result == rj.RESULTS.reached_p_max
+    check_subcritical_branch(cb)
+    (fold,) = cb.fold_points()
+    assert fold.converged and abs(fold.p + 1.0) < 1e-8
+    # Fold of cycles: r = 1, the nontrivial multiplier passes 1.
+    assert abs(np.hypot(*fold.y0[:2]) - 1.0) < 1e-6
+    # Both sides were visited: unstable cycles first, then stable ones.
+    assert not np.any(np.asarray(cb.stable[: fold.index]))
+    assert np.all(np.asarray(cb.stable[fold.index + 2:]))
+    # The trivial multiplier: within 1e-6 of 1 at every point.
+    assert np.all(np.min(np.abs(np.asarray(cb.multipliers) - 1), axis=1) < 1e-6)
+
+
+def test_stiff_variant_fast_multiplier():
+    params = subcritical_params(-0.5)
+    h = _hopf(stiff_hopf_field, jnp.zeros(3), params)
+    assert abs(h.p) < 1e-10 and h.lyapunov > 0
+    flow = rj.Flow(rtol=1e-10, atol=1e-12)  # Kvaerno5 with the working root finder
+    cb = rj.continue_cycles(stiff_hopf_field, h, params, mu_lens, p_span=(-1.2, -0.02),
+                            flow=flow, max_steps=80)
+    check_subcritical_branch(cb, multipliers=False)  # the slow multiplier is checked below
+    (fold,) = cb.fold_points()
+    assert abs(fold.p + 1.0) < 1e-8
+    r = np.asarray(cb.amplitude[:, 0])
+    for k, mu in enumerate(np.asarray(cb.p)):
+        exact = stiff_cycle(mu, "unstable" if r[k] < 1 else "stable")
+        m = np.sort(np.abs(nontrivial(cb.multipliers[k])))
+        assert m[0] < 1e-6  # exact: exp(-1000 T) ~ 0, not the ~0.06 of collocation codes
+        if abs(mu + 1) > 1e-3:
+            assert bool(cb.stable[k]) == (r[k] > 1)
+            assert abs(m[1] - exact["slow_multiplier"]) < 1e-5 * max(1, exact["slow_multiplier"])
+
+
+def test_supercritical_from_hopf():
+    params = supercritical_params(-0.5)
+    h = _hopf(hopf_cartesian, jnp.zeros(2), params)
+    assert h.lyapunov < 0
+    flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
+    cb = rj.continue_cycles(hopf_cartesian, h, params, mu_lens, p_span=(-0.5, 0.6),
+                            flow=flow, max_steps=40)
+    assert cb.result == rj.RESULTS.reached_p_max and np.all(np.asarray(cb.p) > 0)
+    for k, mu in enumerate(np.asarray(cb.p)):
+        exact = supercritical_cycle(mu)
+        assert abs(float(cb.amplitude[k, 0]) - exact["r"]) < 1e-6
+        assert abs(float(cb.period[k]) - exact["period"]) < 1e-7
+        lead = nontrivial(cb.multipliers[k])[0]
+        assert abs(lead - exact["multiplier"]) < 1e-6
+    assert np.all(np.asarray(cb.stable))
+    assert cb.fold_points() == []
+
+
+def two_oscillators(t, y, params):
+    """A unit Stuart-Landau cycle (omega 1) driving nothing, beside a focus z2 with growth mu.
+
+    On the cycle z2 = 0, so the multipliers are 1, exp(-2 T) and exp((mu +- i w2) T) with
+    T = 2 pi: a Neimark-Sacker point at mu = 0 exactly.
+    """
+    x1, y1, x2, y2 = y[0], y[1], y[2], y[3]
+    r1 = x1 * x1 + y1 * y1
+    r2 = x2 * x2 + y2 * y2
+    g1 = 1.0 - r1
+    g2 = params["mu"] - r2
+    w2 = params["w2"]
+    return jnp.stack([g1 * x1 - y1, g1 * y1 + x1, g2 * x2 - w2 * y2, g2 * y2 + w2 * x2])
+
+
+def test_neimark_sacker_detection():
+    params = {"mu": jnp.array(-0.2), "w2": jnp.array(np.sqrt(2.0))}
+    flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
+    cyc = rj.find_cycle(two_oscillators, jnp.array([1.0, 0.0, 0.0, 0.0]), params,
+                        section=rj.PoincareSection(index=1), period_guess=2 * np.pi, flow=flow)
+    cb = rj.continue_cycles(two_oscillators, cyc, params, mu_lens, p_span=(-0.2, 0.2),
+                            flow=flow, max_steps=30, p_scale=0.05)
+    ns = [s for s in cb.special_points if s.kind == "neimark_sacker"]
+    assert len(ns) == 1 and ns[0].converged
+    assert abs(ns[0].p) < 1e-9
+    # The critical pair at the torus bifurcation: exp(+-i w2 T), on the unit circle.
+    assert abs(abs(ns[0].multiplier) - 1) < 1e-8
+    assert abs(abs(np.angle(ns[0].multiplier)) - (np.sqrt(2) * 2 * np.pi) % (2 * np.pi)) < 1e-6
+    assert not any(s.kind == "period_doubling" for s in cb.special_points)
+
+
+@pytest.mark.slow
+def test_roessler_period_doubling():
+    flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
+    params = roessler_params(2.5)
+    cyc = rj.find_cycle(roessler_field, jnp.array([1.0, 1.0, 0.0]), params, transient=200.0,
+                        section=rj.PoincareSection(index=0, value=0.0, direction=-1),
+                        flow=flow)
+    cb = rj.continue_cycles(roessler_field, cyc, params, lambda p: p["c"], p_span=(2.5, 3.2),
+                            flow=flow, max_steps=40, p_scale=0.1)
+    pd = [s for s in cb.special_points if s.kind == "period_doubling"]
+    assert len(pd) == 1
+    # First period doubling of the Roessler system with a = b = 0.2 near c = 2.83.
+    assert abs(pd[0].p - 2.832) < 0.01
+    assert abs(pd[0].multiplier + 1) < 1e-6
