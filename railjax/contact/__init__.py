@@ -78,3 +78,10 @@ from ._state import (
     ContactPoint as ContactPoint,
     ContactState as ContactState,
 )
+from ._conicity import (
+    AbstractConicityMethod as AbstractConicityMethod,
+    KinematicIntegration as KinematicIntegration,
+    LinearRegression as LinearRegression,
+    equivalent_conicity as equivalent_conicity,
+    table_conicity as table_conicity,
+)
