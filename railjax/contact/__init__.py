@@ -85,3 +85,4 @@ from ._conicity import (
     equivalent_conicity as equivalent_conicity,
     table_conicity as table_conicity,
 )
+from ._plot import plot_contact_geometry as plot_contact_geometry

@@ -1,5 +1,6 @@
 """Wheel and rail cross-section profiles as C2 splines z(y) on a uniform grid."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import equinox as eqx
@@ -9,6 +10,11 @@ from ._spline import Spline, UniformSpline
 # Resampling step of every profile (m). 0.1 mm keeps the spline interpolation error of the
 # EN 13715 S1002 sections below 1e-4 mm, far under the 0.015 mm scatter of published point files.
 _PROFILE_STEP = 1e-4
+
+
+@jax.jit
+def _resample(y, z, grid):
+    return Spline.fit(y, z)(grid)
 
 
 class Profile(eqx.Module):
@@ -72,6 +78,8 @@ class Profile(eqx.Module):
         `ValueError` if the arrays are not 1-D of equal length, contain NaN/inf, are not
         strictly monotone in `y`, or look like millimetres (|y| > 0.5).
         """
+        if kind not in ("wheel", "rail"):
+            raise ValueError(f"Profile kind must be 'wheel' or 'rail', got {kind!r}")
         y = np.asarray(y, dtype=float)
         z = np.asarray(z, dtype=float)
         if y.ndim != 1 or z.ndim != 1 or y.shape != z.shape:
@@ -93,10 +101,10 @@ class Profile(eqx.Module):
                              "millimetres; profiles are in metres")
         if not step > 0:
             raise ValueError(f"profile step must be > 0, got {step}")
-        fine = Spline.fit(y, z)
         n = int(np.floor((y[-1] - y[0]) / step + 1e-9)) + 1
         grid = y[0] + step * np.arange(n)
-        return cls(UniformSpline.fit(y[0], step, fine(jnp.asarray(grid))), kind, gauge_y)
+        values = _resample(jnp.asarray(y), jnp.asarray(z), jnp.asarray(grid))
+        return cls(UniformSpline.fit(y[0], step, values), kind, gauge_y)
 
     @classmethod
     def from_function(cls, fn, y_min: float, y_max: float, *, kind: str,

@@ -82,20 +82,25 @@ _FACE_SLOPE = 20.0  # gauge face inclination 1:20 (horizontal : vertical)
 
 def _uic60_outline(depth: float, n: int = 4000):
     """Dense (y, z) points (mm) along the right half of the head, crown to `depth` below it."""
-    # Tangent points between consecutive arcs lie on the lines joining their centres.
+    # Tangent points between consecutive arcs lie on the lines joining their centres. The
+    # published centres are rounded to 0.01 mm, which leaves gaps of about 5 um between the
+    # arcs; each centre is moved along the joining line (by < 0.01 mm) to make them tangent.
     c_crown = np.array([0.0, -_R_CROWN])
     u1 = (_C_MID - c_crown) / np.linalg.norm(_C_MID - c_crown)
-    u2 = (_C_CORNER - _C_MID) / np.linalg.norm(_C_CORNER - _C_MID)
+    c_mid = c_crown + (_R_CROWN - _R_MID) * u1
+    u2 = (_C_CORNER - c_mid) / np.linalg.norm(_C_CORNER - c_mid)
+    c_corner = c_mid + (_R_MID - _R_CORNER) * u2
     u3 = np.array([1.0, 1.0 / _FACE_SLOPE]) / np.hypot(1.0, 1.0 / _FACE_SLOPE)
     ang = [np.arctan2(u[0], u[1]) for u in (np.array([0.0, 1.0]), u1, u2, u3)]
     pieces = []
     for (centre, radius), a0, a1 in zip(
-        ((c_crown, _R_CROWN), (_C_MID, _R_MID), (_C_CORNER, _R_CORNER)), ang[:-1], ang[1:]
+        ((c_crown, _R_CROWN), (c_mid, _R_MID), (c_corner, _R_CORNER)), ang[:-1], ang[1:]
     ):
-        t = np.linspace(a0, a1, n)
+        t = np.linspace(a0, a1, n)[1:]
         pieces.append(np.stack([centre[0] + radius * np.sin(t), centre[1] + radius * np.cos(t)], 1))
+    pieces.insert(0, np.zeros((1, 2)))
     start = pieces[-1][-1]
-    zf = np.linspace(start[1], -depth, n // 4)
+    zf = np.linspace(start[1], -depth, n // 4)[1:]
     pieces.append(np.stack([start[0] + (start[1] - zf) / _FACE_SLOPE, zf], 1))
     return np.concatenate(pieces)
 
