@@ -63,8 +63,15 @@ class Cycle(eqx.Module):
         return sol.ts, sol.ys
 
 
-# One compiled program (sign and t_skip are traced) serves every crossing search below.
-_crossing = eqx.filter_jit(crossing_toward)
+_crossing_jit = eqx.filter_jit(crossing_toward)
+
+
+def _crossing(flow, f, y0, params, section, sign, t_max, t_skip=0.0):
+    # Arrays, never Python floats (which filter_jit would make static), so that one compiled
+    # program serves every crossing search of find_cycle.
+    return _crossing_jit(
+        flow, f, y0, params, section, as_param(sign), as_param(t_max), as_param(t_skip)
+    )
 
 
 def _return_time(flow, f, s, params, section, t_max):

@@ -67,7 +67,7 @@ class Crossing(eqx.Module):
 
 def crossing_toward(
     flow: Flow, f: VectorField, y0: Array, params: Params, section: PoincareSection,
-    sign, t_max, t_skip=0.0,
+    sign, t_max, t_skip,
 ) -> Crossing:
     """The first crossing of `section` in the direction `sign * section.direction`.
 
@@ -80,7 +80,7 @@ def crossing_toward(
     def cond(y):
         return d * section(y)
 
-    sol = flow.crossing(f, y0, params, cond, t_max, direction=1, t_skip=jnp.asarray(t_skip))
+    sol = flow.crossing(f, y0, params, cond, t_max, direction=1, t_skip=t_skip)
     # A solve ended by the event reports `RESULTS.event_occurred`, not `successful`.
     found = dfx.is_event(sol.result) & jnp.asarray(sol.event_mask)
     return Crossing(t=sol.ts[-1], y=sol.ys[-1], found=found, num_steps=sol.stats["num_steps"])
@@ -88,7 +88,7 @@ def crossing_toward(
 
 def next_crossing(
     flow: Flow, f: VectorField, y0: Array, params: Params, section: PoincareSection, t_max,
-    t_skip=0.0,
+    t_skip=None,
 ) -> Crossing:
     """The first crossing of `section` (in its direction) by the trajectory from `y0`.
 
@@ -103,6 +103,7 @@ def next_crossing(
     A `Crossing`; `found` is `False` if no crossing happened before `t_max` or the
     integration failed (then `t`, `y` are where the solve stopped).
     """
+    t_skip = jnp.zeros(()) if t_skip is None else t_skip
     return crossing_toward(flow, f, y0, params, section, 1.0, t_max, t_skip)
 
 
@@ -121,8 +122,8 @@ def first_return(
 
     A `Crossing` with `t` the return time (from `s`) and `y` the return point.
     """
-    half = crossing_toward(flow, f, s, params, section, -1.0, t_max)
-    full = crossing_toward(flow, f, half.y, params, section, 1.0, t_max - half.t)
+    half = crossing_toward(flow, f, s, params, section, -1.0, t_max, jnp.zeros(()))
+    full = crossing_toward(flow, f, half.y, params, section, 1.0, t_max - half.t, jnp.zeros(()))
     return Crossing(
         t=half.t + full.t,
         y=full.y,
