@@ -1,6 +1,8 @@
 """Properties every vehicle model must have: mirror symmetry, exact Jacobians (jacfwd vs
 finite differences), float64 output, vmap over speed, one trace for many parameters."""
 
+import functools
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -10,6 +12,13 @@ import pytest
 import railjax.vehicles as rv
 
 MODELS = rv.available()
+
+
+@functools.lru_cache(maxsize=None)
+def _load(name):
+    # Tabulated models build their contact table on load (about a second each, after a
+    # one-off compile); load every model once per test session.
+    return rv.load(name)
 
 
 def _random_state(model, seed, scale=1.0):
@@ -25,7 +34,7 @@ def _random_state(model, seed, scale=1.0):
 
 @pytest.mark.parametrize("name", MODELS)
 def test_state_names(name):
-    model = rv.load(name)
+    model = _load(name)
     names = model.state_names
     assert len(names) == model.n_states == model.y0().shape[0]
     assert len(set(names)) == len(names)
@@ -34,7 +43,7 @@ def test_state_names(name):
 
 @pytest.mark.parametrize("name", MODELS)
 def test_centred_equilibrium(name):
-    model = rv.load(name)
+    model = _load(name)
     f = model.vector_field(0.0, model.y0(), model.params)
     assert f.dtype == jnp.float64
     np.testing.assert_allclose(np.asarray(f), 0.0, atol=1e-9)
@@ -42,7 +51,7 @@ def test_centred_equilibrium(name):
 
 @pytest.mark.parametrize("name", MODELS)
 def test_mirror_symmetry(name):
-    model = rv.load(name)
+    model = _load(name)
     mirror = model.layout.mirror
     for seed in range(3):
         y = _random_state(model, seed)
@@ -56,7 +65,7 @@ def test_mirror_symmetry(name):
 
 @pytest.mark.parametrize("name", MODELS)
 def test_jacobian_matches_finite_differences(name):
-    model = rv.load(name)
+    model = _load(name)
     f = jax.jit(lambda y: model.vector_field(0.0, y, model.params))
     y = _random_state(model, 7)
     jac = np.asarray(jax.jacfwd(f)(y))
@@ -75,7 +84,7 @@ def test_jacobian_matches_finite_differences(name):
 @pytest.mark.parametrize("name", MODELS)
 def test_jacobian_finite_at_centre_and_wrt_speed(name):
     # The centre is where creepages vanish: the saturation's sqrt must not give NaN there.
-    model = rv.load(name)
+    model = _load(name)
     jac = jax.jacfwd(model.vector_field, argnums=1)(0.0, model.y0(), model.params)
     assert np.all(np.isfinite(np.asarray(jac)))
     y = _random_state(model, 3)
@@ -91,7 +100,7 @@ def test_jacobian_finite_at_centre_and_wrt_speed(name):
 
 @pytest.mark.parametrize("name", ["rjx-w1", "bogie"])
 def test_vmap_over_speed_and_single_trace(name):
-    model = rv.load(name)
+    model = _load(name)
 
     def lead_(p):
         jac = jax.jacfwd(model.vector_field, argnums=1)(0.0, model.y0(), p)

@@ -257,7 +257,7 @@ class Coach(eqx.Module):
         acc_ws = jnp.stack(
             [(gen[:4, 0] + f_y) / ws.mass, (gen[:4, 4] + m_z) / ws.inertia_z], axis=-1
         ).reshape(8)
-        acc_bf = gen[4:6] / self.frame.mass_diagonal()
+        acc_bf = gen[4:6] / self.frame.mass_diagonal()[None, :]
         acc_cb = gen[6] / self.car_body.mass_diagonal()
 
         s_rate = jnp.concatenate(
