@@ -275,7 +275,8 @@ def find_cycle(
         raise ValueError(f"find_cycle: `period_guess` must be positive, got {float(period_guess)}.")
 
     u0 = jnp.concatenate([s0, period_guess[None]])
-    solver = optx.Newton(rtol=rtol, atol=atol)
+    # Array tolerances are traced, so changing them does not recompile.
+    solver = optx.Newton(rtol=as_param(rtol), atol=as_param(atol))
     t_lo = period_guess / _MIN_PERIOD_DIVISOR
     t_hi = period_guess * max_period_factor
     u, result, steps, residual, jac = _shoot(
