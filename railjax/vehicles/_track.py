@@ -62,9 +62,12 @@ class IrregularTrack(AbstractTrack):
     cross_level_phases: Float[Array, " k"] = eqx.field(converter=as_param)  # rad
 
     def _series(self, x, amp, phase):
-        arg = self.wavenumbers * x[..., None] + phase
+        x = jnp.asarray(x, dtype=float)
+        lead = (1,) * x.ndim
+        w, amp, phase = (a.reshape(lead + (-1,)) for a in (self.wavenumbers, amp, phase))
+        arg = w * x[..., None] + phase
         value = jnp.sum(amp * jnp.cos(arg), axis=-1)
-        slope = -jnp.sum(amp * self.wavenumbers * jnp.sin(arg), axis=-1)
+        slope = -jnp.sum(amp * w * jnp.sin(arg), axis=-1)
         return value, slope
 
     def lateral(self, x):
