@@ -1,6 +1,7 @@
 """railjax: differentiable continuation and bifurcation analysis in JAX, for railway vehicles."""
 
 from . import contact as contact
+from . import mechanics as mechanics, vehicles as vehicles
 from ._misc import check_float64 as check_float64
 from ._results import RESULTS as RESULTS
 from .continuation import (
@@ -27,5 +28,7 @@ from .periodic._cycle_branch import (
     CycleSpecialPoint as CycleSpecialPoint,
     continue_cycles as continue_cycles,
 )
+
+from .vehicles import simulate as simulate
 
 __version__ = "0.1.0"
