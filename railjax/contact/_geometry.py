@@ -39,7 +39,7 @@ from ._state import (
 )
 
 _NEWTON_U = 3  # Newton steps on the contact point after the grid search
-_NEWTON_ROLL = 6  # Newton steps on the roll angle
+_NEWTON_ROLL = 4  # Newton steps on the roll angle (3 already reach 1e-15 on S1002/UIC60)
 _SIDE_FIELDS = ContactPoint._fields
 _NUM_SIDE = len(_SIDE_FIELDS)
 NUM_CHANNELS = 2 * _NUM_SIDE + 3
@@ -135,15 +135,20 @@ def _point_data(left: _Side, right: _Side, ul, vl, ur, vr, normal_load, young, p
     return out[:n], out[n:]
 
 
-@eqx.filter_jit
-def _build(left: _Side, right: _Side, y, normal_load, young, poisson_ratio):
-    u_left = left.wheel.y_min + left.wheel.spline.h * jnp.arange(left.wheel.spline.num_knots)
-    u_right = right.wheel.y_min + right.wheel.spline.h * jnp.arange(right.wheel.spline.num_knots)
+def _search_grid(wheel: Profile, step: float = 1e-4):
+    """Wheel points scanned for the lowest gap (0.1 mm apart, ends included)."""
+    lo, hi = float(wheel.y_min), float(wheel.y_max)
+    return jnp.linspace(lo, hi, int(np.ceil((hi - lo) / step)) + 1)
 
+
+@eqx.filter_jit
+def _build(left: _Side, right: _Side, u_left, u_right, y, normal_load, young, poisson_ratio):
     def one(yi):
         return _solve_shift(left, right, u_left, u_right, yi)
 
-    phi, z, (ul, vl, kl), (ur, vr, kr) = jax.lax.map(one, y, batch_size=128)
+    # A plain vmap (not lax.map in batches) compiles one copy of the solver; the largest
+    # intermediate is (num shifts x num wheel points), 25 MB for the default table.
+    phi, z, (ul, vl, kl), (ur, vr, kr) = jax.vmap(one)(y)
     pl, pr = _point_data(left, right, ul, vl, ur, vr, normal_load, young, poisson_ratio)
     extra = jnp.stack([pl[:, 0] - pr[:, 0], phi, z], axis=-1)
     return jnp.concatenate([pl, pr, extra], axis=-1), jnp.stack([kl, kr], axis=-1)
@@ -280,21 +285,23 @@ def contact_geometry(wheel, rail, *, gauge=1.435, flange_back=1.360, r0=0.46, y=
     left, right = side(wheels[0], rails[0], radii[0]), side(wheels[1], rails[1], radii[1])
     yj = jnp.asarray(y)
     args = [jnp.asarray(v, dtype=float) for v in (normal_load, young, poisson_ratio)]
-    raw, knots = _build(left, right, yj, *args)
-    _check_contact(np.asarray(raw), np.asarray(knots), left, right, y)
+    u_left, u_right = _search_grid(left.wheel), _search_grid(right.wheel)
+    raw, knots = _build(left, right, u_left, u_right, yj, *args)
+    _check_contact(np.asarray(raw), np.asarray(knots), (u_left.size, u_right.size), left,
+                   right, y)
     smooth = gaussian_smooth(raw, spacing, float(smoothing))
     spline = UniformSpline.fit(y[0], spacing, smooth)
     return ContactTable(spline, yj, raw, float(smoothing), *args, left, right)
 
 
-def _check_contact(raw, knots, left, right, y):
+def _check_contact(raw, knots, sizes, left, right, y):
     """Raise if a contact sits at the end of a profile (the profiles do not meet properly)."""
     if not np.all(np.isfinite(raw)):
         bad = y[np.nonzero(~np.all(np.isfinite(raw), axis=1))[0][0]]
         raise ValueError(f"profile does not meet the rail at y = {bad:.6g} m "
                          "(no wheel point above the rail head)")
     for j, (side, name) in enumerate(((left, "left"), (right, "right"))):
-        n_w = side.wheel.spline.num_knots
+        n_w = sizes[j]
         at_end = (knots[:, j] <= 0) | (knots[:, j] >= n_w - 1)
         v = raw[:, j * _NUM_SIDE + 3]
         step = float(side.rail.spline.h)

@@ -14,6 +14,11 @@ import numpy as np
 
 from ._profile import Profile
 
+# Knot spacing of the standard profiles (m). The sections meet with jumps in curvature, which a
+# spline on a uniform grid rounds off over about one knot; on the 70 degree flank a 0.1 mm
+# spacing overshoots the flank angle by 0.08 deg, 0.025 mm by less than 0.01 deg.
+_STEP = 2.5e-5
+
 # EN 13715 S1002 coefficients, s and F in millimetres (see ../shared/data/profiles.md).
 _A = dict(AA=1.364323640, BA=0.066666667)
 _B = (3.358537058e-2, 1.565681624e-3, 2.810427944e-5, 5.844240864e-8, 1.562379023e-8,
@@ -70,7 +75,7 @@ def s1002(*, y_min: float = -0.069, y_max: float = 0.060) -> Profile:
     if not (-0.070 < y_min < y_max <= 0.060):
         raise ValueError(f"s1002: need -0.070 < y_min < y_max <= 0.060, got {y_min}, {y_max}")
     return Profile.from_function(lambda y: -s1002_function(1000.0 * y) / 1000.0, y_min, y_max,
-                                 kind="wheel")
+                                 kind="wheel", step=_STEP)
 
 
 # 60E1 head arcs (mm), right half (y >= 0), z = 0 at the crown; ../shared/data/profiles.md.
@@ -146,7 +151,7 @@ def uic60(inclination: float = 1.0 / 40.0, *, max_angle: float = np.deg2rad(85.0
     gauge_y = _gauge_point(y[: top + 1], z[: top + 1])
     y, z = y[lo:hi + 1], z[lo:hi + 1]
     keep = np.concatenate([[True], np.diff(y) > 1e-9])
-    return Profile.from_points(y[keep], z[keep], kind="rail", gauge_y=gauge_y)
+    return Profile.from_points(y[keep], z[keep], kind="rail", gauge_y=gauge_y, step=_STEP)
 
 
 def _gauge_point(y, z, depth: float = 0.014) -> float:
