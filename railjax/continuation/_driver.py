@@ -62,8 +62,8 @@ def _raw(buffers, num_points, num_steps, result) -> RawBranch:
 
 
 @eqx.filter_jit
-def _init(problem, alg: PALC, u0, p0, direction):
-    return alg.init(problem, u0, p0, direction)
+def _init(problem, alg: PALC, u0, p0, direction, tangent):
+    return alg.init(problem, u0, p0, direction, tangent)
 
 
 @eqx.filter_jit
@@ -93,6 +93,7 @@ def continuation(
     direction: int = 1,
     callback: Callable | None = None,
     progress: bool = False,
+    tangent: Array | None = None,
 ) -> RawBranch:
     """Follow a branch with a Python loop around one compiled step.
 
@@ -106,13 +107,15 @@ def continuation(
     - `callback`: `callback(state) -> bool | None`, called after every step with the
       `ContinuationState`; returning `True` stops the run (`RESULTS.early_stop`).
     - `progress`: show a progress bar (tqdm, if installed) on standard error.
+    - `tangent`: start on the hyperplane orthogonal to this direction in `(u, p)` instead of
+      at fixed `p0` (see `PALC.init`), e.g. along the amplitude at a Hopf point.
 
     **Returns:** a `RawBranch`. Interrupting with Ctrl-C returns what was computed so far,
     with `RESULTS.early_stop`.
     """
     dtype = jnp.asarray(u0).dtype
     p_span = jnp.asarray(p_span, dtype=dtype)
-    state = _init(problem, alg, u0, p0, jnp.asarray(direction, dtype=dtype))
+    state = _init(problem, alg, u0, p0, jnp.asarray(direction, dtype=dtype), tangent)
     size = max_steps + 1
     records = [jax.tree_util.tree_map(np.asarray, _record(state))] if bool(state.accepted) else []
     result = state.result

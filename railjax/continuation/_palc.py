@@ -118,25 +118,43 @@ class PALC(eqx.Module):
 
     # -- protocol ---------------------------------------------------------------------------
 
-    def init(self, problem: AbstractContinuationProblem, u0, p0, direction) -> tuple:
-        """Correct `u0` at fixed `p0`; return `(state, newton_result)`.
+    def init(self, problem: AbstractContinuationProblem, u0, p0, direction,
+             tangent=None) -> ContinuationState:
+        """Correct the start point and compute the first tangent.
 
-        `direction` (+1 or -1, an array) orients the first tangent towards increasing or
-        decreasing `p`.
+        Without `tangent`, `u0` is corrected at fixed `p0` and `direction` (+1 or -1, an
+        array) orients the first tangent towards increasing or decreasing `p`. With a
+        `tangent` `t` (shape `(m + 1,)`, e.g. the amplitude direction at a Hopf point), the
+        correction runs on the hyperplane through `(u0, p0)` orthogonal to `t`, so `p` is free
+        to move, and the first tangent is oriented along `t`.
         """
         m = u0.shape[0]
         w = self.weights(m, u0.dtype)
+        if tangent is None:
 
-        def fixed_p(u, args):
-            return problem.residual(u, p0)
+            def fixed_p(u, args):
+                return problem.residual(u, p0)
 
-        sol = optx.root_find(
-            fixed_p, self.corrector, u0, max_steps=4 * self.max_newton, throw=False
-        )
-        u = sol.value
-        # A reference direction that points along +-p; the bordered solve gives the tangent.
-        e_p = jnp.zeros((m + 1,), u.dtype).at[m].set(direction / w[m])
-        jac, tau, observed, tests = self._point(problem, u, p0, e_p, w)
+            sol = optx.root_find(
+                fixed_p, self.corrector, u0, max_steps=4 * self.max_newton, throw=False
+            )
+            u, p0 = sol.value, p0
+            # A reference direction along +-p; the bordered solve gives the tangent.
+            ref = jnp.zeros((m + 1,), u.dtype).at[m].set(direction / w[m])
+        else:
+            z0 = jnp.concatenate([u0, p0[None]])
+            wt = w * tangent
+
+            def on_plane(zz, args):
+                arc = jnp.dot(wt, zz - z0)
+                return jnp.concatenate([problem.residual(zz[:m], zz[m]), arc[None]])
+
+            sol = optx.root_find(
+                on_plane, self.corrector, z0, max_steps=4 * self.max_newton, throw=False
+            )
+            u, p0 = sol.value[:m], sol.value[m]
+            ref = tangent / jnp.sqrt(jnp.sum(w * tangent * tangent))
+        jac, tau, observed, tests = self._point(problem, u, p0, ref, w)
         finite = jnp.all(jnp.isfinite(u)) & jnp.all(jnp.isfinite(tau))
         ok = (sol.result == optx.RESULTS.successful) & finite
         state = ContinuationState(

@@ -32,7 +32,7 @@ from .._custom_types import Array, Lens, Params, VectorField
 from .._misc import check_finite_tree, check_float64
 from .._results import RESULTS
 from ..continuation._branch import SpecialPoint
-from ..continuation._driver import RawBranch, continuation
+from ..continuation._driver import RawBranch, _init, _step, continuation
 from ..continuation._hopf import hopf_transversality
 from ..continuation._locate import locate_branch_point, locate_fold
 from ..continuation._palc import PALC
@@ -110,18 +110,22 @@ def _hopf_start(f, hopf: SpecialPoint, params, where, p_span, amplitude):
     dre = float(hopf_transversality(eq, u_star, p_star, jnp.asarray(omega), q))
     l1 = float(hopf.lyapunov)
     span = float(p_span[1] - p_span[0])
+    # The first cycle is kept small: the normal form is only asymptotic, and a weakly
+    # nonlinear Hopf point (small |l1|, e.g. a wheelset before flange contact) would otherwise
+    # predict an amplitude far beyond where higher-order terms take over.
+    cap = 1e-2 * max(1.0, float(jnp.max(jnp.abs(u_star))))
     if np.isfinite(l1) and abs(l1) > 1e-12 and np.isfinite(dre) and abs(dre) > 1e-12:
         side = -np.sign(l1 * dre)  # the side of p* on which cycles exist
         if amplitude is None:
-            dp = 0.02 * span
-            z2 = dp * abs(dre) / (omega * abs(l1))
+            z2 = 0.01 * span * abs(dre) / (omega * abs(l1))
+            z2 = min(z2, (cap / 2.0) ** 2)
         else:
             z2 = (amplitude / 2.0) ** 2
-            dp = z2 * omega * abs(l1) / abs(dre)
+        dp = z2 * omega * abs(l1) / abs(dre)
         p_guess = float(hopf.p) + side * dp
     else:
         side = 1.0
-        z2 = (1e-3 if amplitude is None else amplitude / 2.0) ** 2
+        z2 = ((cap if amplitude is None else amplitude) / 2.0) ** 2
         p_guess = float(hopf.p)
     z = np.sqrt(z2)
     # Section through the equilibrium in the component that oscillates most, crossed upwards:
@@ -130,7 +134,10 @@ def _hopf_start(f, hopf: SpecialPoint, params, where, p_span, amplitude):
     q = q * (-1j * jnp.abs(q[i]) / q[i])
     s0 = u_star + 2.0 * z * q.real
     section = PoincareSection(index=i, value=float(u_star[i]), direction=1)
-    return s0, 2 * np.pi / omega, p_guess, section, int(side)
+    # At the Hopf point the cycle family is vertical in p: its tangent is the amplitude
+    # direction in s, with no change in T or p to first order.
+    tangent = jnp.concatenate([2.0 * q.real, jnp.zeros((2,), dtype=float)])
+    return s0, 2 * np.pi / omega, p_guess, section, int(side), tangent
 
 
 # -- locating period doubling / Neimark-Sacker by a secant on the critical multiplier -------
@@ -200,7 +207,8 @@ def _secant_locate(problem, raw, i, test, newton, max_iter=30):
 # -- the driver ------------------------------------------------------------------------------
 
 
-def _finalize(problem: CycleProblem, alg: PALC, raw: RawBranch, events, locate_newton):
+def _finalize(problem: CycleProblem, alg: PALC, raw: RawBranch, events, locate_newton, p_span,
+              max_steps):
     k = int(raw.num_points)
     n = raw.u.shape[1] - 1
     mu = np.asarray(raw.observed["multipliers"][:k])
@@ -222,7 +230,7 @@ def _finalize(problem: CycleProblem, alg: PALC, raw: RawBranch, events, locate_n
                 if np.isfinite(a) and np.isfinite(b) and a * b < 0:
                     found.append(kind)
         for kind in found:
-            sp = _locate_one(problem, alg, raw, i, kind, locate_newton, n)
+            sp = _locate_one(problem, alg, raw, i, kind, locate_newton, n, p_span, max_steps)
             if sp is not None:
                 special.append(sp)
     return n_unst, tuple(special)
@@ -233,19 +241,44 @@ _locate_bp_jit = eqx.filter_jit(locate_branch_point)
 _jacobian_jit = eqx.filter_jit(lambda alg, problem, u, p: alg.jacobian(problem, u, p))
 
 
-def _locate_one(problem, alg, raw, i, kind, newton, n):
+def _extended(problem, alg, kind, za, zb, ta, tb, newton):
+    t = ta / (ta - tb)
+    u0 = za[0] + t * (zb[0] - za[0])
+    p0 = za[1] + t * (zb[1] - za[1])
+    jac = _jacobian_jit(alg, problem, u0, p0)[:, :-1]
+    uu, _, vh = jnp.linalg.svd(jac)
+    if kind == "fold":
+        return _locate_fold_jit(problem, u0, p0, vh[-1], newton=newton)
+    return _locate_bp_jit(problem, u0, p0, uu[:, -1], newton=newton)
+
+
+def _refine_bracket(problem, alg, raw, i, col, p_span, max_steps, substeps=8):
+    """Re-walk the branch from point `i` with `substeps`-times shorter steps until the test
+    function `col` changes sign; returns the new, tighter bracket (or None)."""
+    state = _init(problem, alg, raw.u[i], raw.p[i], jnp.asarray(1.0), raw.tau[i])
+    state = eqx.tree_at(lambda s: s.ds, state, raw.ds[i] / substeps)
+    for _ in range(6 * substeps):
+        prev = state
+        state = _step(problem, alg, state, p_span, max_steps)
+        if not bool(state.accepted):
+            continue
+        if float(prev.tests[col]) * float(state.tests[col]) < 0:
+            return ((prev.u, prev.p), (state.u, state.p), float(prev.tests[col]),
+                    float(state.tests[col]))
+    return None
+
+
+def _locate_one(problem, alg, raw, i, kind, newton, n, p_span, max_steps):
     if kind in ("fold", "branch_point"):
         col = 0 if kind == "fold" else 1
-        a, b = float(raw.tests[i, col]), float(raw.tests[i + 1, col])
-        t = a / (a - b)
-        u0 = raw.u[i] + t * (raw.u[i + 1] - raw.u[i])
-        p0 = raw.p[i] + t * (raw.p[i + 1] - raw.p[i])
-        jac = _jacobian_jit(alg, problem, u0, p0)[:, :-1]
-        uu, _, vh = jnp.linalg.svd(jac)
-        if kind == "fold":
-            loc = _locate_fold_jit(problem, u0, p0, vh[-1], newton=newton)
-        else:
-            loc = _locate_bp_jit(problem, u0, p0, uu[:, -1], newton=newton)
+        loc = _extended(problem, alg, kind, (raw.u[i], raw.p[i]), (raw.u[i + 1], raw.p[i + 1]),
+                        float(raw.tests[i, col]), float(raw.tests[i + 1, col]), newton)
+        if not bool(loc.converged):
+            # The bracket was too wide for Newton (a sharp turn, e.g. at flange contact):
+            # walk it again with shorter steps and locate from the tighter bracket.
+            bracket = _refine_bracket(problem, alg, raw, i, col, p_span, max_steps)
+            if bracket is not None:
+                loc = _extended(problem, alg, kind, *bracket, newton)
         u = np.asarray(loc.u)
         jac_loc = _jacobian_jit(alg, problem, loc.u, loc.p)[:, :-1]
         mult = np.linalg.eigvals(np.asarray(monodromy_from_jacobian(jac_loc)))
@@ -298,13 +331,15 @@ def continue_cycles(
     - `p_span`: `(p_min, p_max)`.
     - `section`: the Poincare section (default: the cycle's own, or through the equilibrium
       in its most oscillating component for a Hopf start).
-    - `flow`: the `Flow` (default: the cycle's own, else `Flow(rtol=1e-10, atol=1e-12)`).
-    - `amplitude`: for a Hopf start, the amplitude of the first predicted cycle (default:
-      the amplitude at 2 % of `p_span` away from the Hopf point by the normal form).
+    - `flow`: the `Flow` (default: the cycle's own, else `Flow(diffrax.Tsit5(), rtol=1e-10,
+      atol=1e-12)`; pass an implicit one, `Flow(rtol=1e-10, atol=1e-12)`, for stiff models).
+    - `amplitude`: for a Hopf start, the amplitude (max-norm over the state) of the first
+      predicted cycle. Default: the normal form's amplitude 1 % of `p_span` away from the
+      Hopf point, capped at `0.01 * max(1, |u*|)`.
     - `ds`, `ds_max`, `max_steps`, `direction`, `algorithm`: as in `continue_equilibria`;
       `direction` defaults to away from the Hopf point, else to increasing `p`.
-    - `u_scale`, `p_scale`: arclength scaling (defaults: the start cycle's amplitude and a
-      tenth of `p_span`).
+    - `u_scale`, `p_scale`: arclength scaling (defaults: ten times the start cycle's
+      amplitude, a tenth of `p_span`).
     - `events`: the special points to detect and locate.
     - `callback`, `progress`: as in `continue_equilibria`.
 
@@ -326,15 +361,19 @@ def continue_cycles(
         p0 = float(where(params))
         side = 1 if direction is None else direction
         amp0 = float(jnp.max(start.amplitude))
+        tangent = None
     elif isinstance(start, SpecialPoint):
-        s0, t0, p0, hop_section, side = _hopf_start(f, start, params, where, p_span, amplitude)
+        s0, t0, p0, hop_section, side, tangent = _hopf_start(f, start, params, where, p_span,
+                                                              amplitude)
         section = hop_section if section is None else section
         side = side if direction is None else direction
         amp0 = float(jnp.max(jnp.abs(s0 - jnp.asarray(start.y)))) or 1.0
     else:
         raise ValueError(f"start must be a Cycle or a Hopf SpecialPoint, got {type(start)}")
     if flow is None:
-        flow = Flow(rtol=1e-10, atol=1e-12)
+        # Explicit by default: shooting integrates one period many times, and Tsit5 costs
+        # ~100x less per step than Kvaerno5 here; pass `flow=rj.Flow()` for stiff models.
+        flow = Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
     if not (p_span[0] <= p0 <= p_span[1]):
         raise ValueError(f"the start parameter {p0} lies outside p_span {tuple(p_span)}")
     section.check_index(int(jnp.shape(s0)[0]))
@@ -345,12 +384,12 @@ def continue_cycles(
         algorithm = PALC(
             corrector=optx.Newton(rtol=1e-9, atol=1e-9),
             stepsize=NewtonCountStepSize(ds=ds, ds_min=1e-6 * ds, ds_max=ds_max),
-            u_scale=u_scale if u_scale is not None else max(amp0, 1e-12),
+            u_scale=u_scale if u_scale is not None else 10.0 * max(amp0, 1e-12),
             p_scale=p_scale if p_scale is not None else float(p_span[1] - p_span[0]) / 10,
         )
     raw = continuation(problem, algorithm, u0, jnp.asarray(p0, dtype=float), p_span=p_span,
                        max_steps=max_steps, direction=side, callback=callback,
-                       progress=progress)
+                       progress=progress, tangent=tangent)
     k = int(raw.num_points)
     if k == 0:
         raise ValueError(
@@ -363,7 +402,8 @@ def continue_cycles(
     if np.all(np.max(amp, axis=1) < 1e-9):
         raise ValueError("the branch collapsed onto the equilibrium (zero amplitude)")
     n_unst, special = _finalize(problem, algorithm, raw, tuple(events),
-                                optx.Newton(rtol=1e-11, atol=1e-11))
+                                optx.Newton(rtol=1e-11, atol=1e-11), jnp.asarray(p_span),
+                                max_steps)
     return CycleBranch(
         p=raw.p[:k],
         period=raw.u[:k, n],
@@ -381,5 +421,3 @@ def continue_cycles(
         flow=flow,
     )
 
-
-del dfx

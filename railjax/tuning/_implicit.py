@@ -1,0 +1,100 @@
+"""Roots of extended systems, differentiable in the parameters by the implicit function theorem.
+
+For `R(z, theta) = 0` with `z*(theta)` its root, `dz*/dtheta = -R_z^{-1} R_theta`. The rule below
+never differentiates through Newton's iterations. `R_theta` is formed by forward-mode
+differentiation with respect to just the parameter leaves that carry a tangent (symbolic zeros
+are skipped), as a dense matrix on the primal side, so the tangent map `theta_dot -> z_dot` is a
+plain matrix product: `jax.jvp`/`jax.jacfwd` and `jax.grad` both work, even when `R` integrates
+an ODE through diffrax's forward-mode adjoint (which reverse mode could not traverse).
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import optimistix as optx
+from jax.custom_derivatives import SymbolicZero
+from jax.flatten_util import ravel_pytree
+
+
+def implicit_root(residual, z0, params, *, newton=None, max_steps: int = 40):
+    """Solve `residual(z, params) = 0` from `z0`; differentiable in `params` by the IFT.
+
+    **Arguments:**
+
+    - `residual`: `residual(z, params) -> R^m`, `z` in `R^m`; must be a pure function that is
+      hashable as a static value (a module-level function or a `functools.partial` of one).
+    - `z0`: the starting guess (its derivative is zero: the root does not depend on it).
+    - `params`: a PyTree; derivatives are taken with respect to its inexact-array leaves.
+    - `newton`: an optimistix root finder (default `optx.Newton(rtol=1e-11, atol=1e-11)`).
+    - `max_steps`: Newton iterations.
+
+    **Returns:** `(z, converged)`; `z` is NaN where Newton failed, so a failed point of a
+    vmapped sweep is flagged, not silently wrong.
+    """
+    newton = optx.Newton(rtol=1e-11, atol=1e-11) if newton is None else newton
+    dyn, static = eqx.partition(params, eqx.is_inexact_array)
+    z = _root(residual, newton, max_steps, static, z0, dyn)
+    ok = jnp.all(jnp.isfinite(z))
+    return z, ok
+
+
+def _solve(residual, newton, max_steps, static, z0, dyn):
+    params = eqx.combine(dyn, static)
+    sol = optx.root_find(
+        lambda z, a: residual(z, eqx.combine(a, static)), newton, z0, args=dyn,
+        max_steps=max_steps, throw=False, adjoint=optx.RecursiveCheckpointAdjoint(),
+    )
+    res = residual(sol.value, params)
+    ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(res))
+    return jnp.where(ok, sol.value, jnp.nan)
+
+
+def _root(residual, newton, max_steps, static, z0, dyn):
+    # custom_jvp needs hashable non-differentiable arguments: pack them in a closure-free way.
+    return _root_cj(_Static(residual, newton, max_steps, static), z0, dyn)
+
+
+class _Static(eqx.Module):
+    residual: object = eqx.field(static=True)
+    newton: object = eqx.field(static=True)
+    max_steps: int = eqx.field(static=True)
+    static: object = eqx.field(static=True)
+
+
+def _root_primal(st: _Static, z0, dyn):
+    return _solve(st.residual, st.newton, st.max_steps, st.static, z0, dyn)
+
+
+_root_cj = jax.custom_jvp(_root_primal, nondiff_argnums=(0,))
+
+
+def _root_jvp(st: _Static, primals, tangents):
+    z0, dyn = primals
+    _, t_dyn = tangents
+    z = _root_primal(st, jax.lax.stop_gradient(z0), dyn)
+    leaves, treedef = jax.tree_util.tree_flatten(dyn)
+    t_leaves = treedef.flatten_up_to(t_dyn)
+    active = [i for i, t in enumerate(t_leaves) if not isinstance(t, SymbolicZero)]
+    if not active:
+        return z, jnp.zeros_like(z)
+    params = eqx.combine(dyn, st.static)
+    a = jax.jacfwd(lambda zz: st.residual(zz, params))(z)
+    act_vals = [leaves[i] for i in active]
+    flat, unravel = ravel_pytree(act_vals)
+
+    def r_of(flat_active):
+        new = list(leaves)
+        for i, v in zip(active, unravel(flat_active)):
+            new[i] = v
+        return st.residual(z, eqx.combine(jax.tree_util.tree_unflatten(treedef, new),
+                                          st.static))
+
+    b = jax.jacfwd(r_of)(jax.lax.stop_gradient(flat))  # R_theta, dense (m, P_active)
+    b = jax.lax.stop_gradient(b)
+    a = jax.lax.stop_gradient(a)
+    t_flat, _ = ravel_pytree([t_leaves[i] for i in active])
+    dz = -jnp.linalg.solve(a, b @ t_flat)
+    return z, dz
+
+
+_root_cj.defjvp(_root_jvp, symbolic_zeros=True)
