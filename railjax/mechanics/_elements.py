@@ -115,7 +115,7 @@ class SeriesSpringDamper(eqx.Module):
     k_series: Float[Array, ""] = eqx.field(converter=as_param)  # N/m
     damper: PiecewiseLinearDamper
 
-    _positive = ("k_series",)
+    _nonnegative = ("k_series",)
 
     def force(self, x, s):
         """Transmitted force for elongation `x` and internal damper elongation `s`."""
