@@ -18,14 +18,16 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._misc import check_float64
-from ._spline import Spline
+from ._spline import UniformSpline, eval_spline_np, natural_spline_coefficients_np
+
+_RESAMPLE = 4001  # delta_r is resampled on this many points before the jitted methods
 
 
 class AbstractConicityMethod(eqx.Module):
     """How `equivalent_conicity` turns delta_r(y) into tan(gamma_e) at one amplitude."""
 
     @abc.abstractmethod
-    def __call__(self, delta_r: Spline, amplitude, r0, contact_half_distance, lam_guess):
+    def __call__(self, delta_r: UniformSpline, amplitude, r0, contact_half_distance, lam_guess):
         raise NotImplementedError
 
 
@@ -156,12 +158,21 @@ def equivalent_conicity(y, delta_r, amplitude, method: AbstractConicityMethod | 
     if np.any(amp <= 0) or np.any(amp > min(-y[0], y[-1])):
         raise ValueError(f"amplitudes must lie in (0, {min(-y[0], y[-1])}] m (the y range), "
                          f"got {amp}")
-    return _conicity(Spline.fit(y, delta_r), jnp.asarray(amp), method,
-                     jnp.asarray(r0, dtype=float), jnp.asarray(contact_half_distance, float))
+    # Host-side cubic resampling onto a fixed grid: one compiled function for any input length.
+    grid = np.linspace(y[0], y[-1], _RESAMPLE)
+    values = eval_spline_np(y, natural_spline_coefficients_np(y, delta_r), grid)
+    # Amplitudes padded to a multiple of 16 (repeating the last): few distinct compiled shapes.
+    flat = amp.reshape(-1)
+    padded = np.concatenate([flat, np.full((-flat.size) % 16, flat[-1])])
+    out = _conicity(jnp.asarray(grid[0]), jnp.asarray(grid[1] - grid[0]), jnp.asarray(values),
+                    jnp.asarray(padded), method, jnp.asarray(r0, dtype=float),
+                    jnp.asarray(contact_half_distance, dtype=float))
+    return out[: flat.size].reshape(amp.shape)
 
 
 @eqx.filter_jit
-def _conicity(spline, amp, method, r0, e):
+def _conicity(y0, h, values, amp, method, r0, e):
+    spline = UniformSpline.fit(y0, h, values)
     flat = amp.reshape(-1)
 
     def one(a):

@@ -61,7 +61,8 @@ def _cubic_saturation(u2, smoothing):
 
     `1 - u/3 + u^2/27` below u = 3 and `1/u` above (C2 at u = 3; Shen et al. 1983). `u` is
     replaced by `sqrt(u^2 + s^2) - s` (s = `smoothing`), which removes the |u| kink at zero
-    creepage; taking u^2 as input keeps every derivative finite there.
+    creepage; taking u^2 as input keeps every derivative finite there. The saturated force is
+    then mu N (1 + O(s / u)), at most 3e-5 above mu N for the default s = 1e-4.
     """
     us = jnp.sqrt(u2 + smoothing**2) - smoothing
     low = 1.0 - us / 3.0 + us * us / 27.0

@@ -8,6 +8,8 @@
     Railway Vehicle Systems*, Academic Press 1984, Table 5.1.
 """
 
+import functools
+
 import jax
 import jax.numpy as jnp
 
@@ -77,6 +79,7 @@ def axis_ratio(theta):
     return jnp.exp(root - (f(root) - target) / slope)
 
 
+@jax.jit
 def hertz_coefficients(theta):
     """Hertz's coefficients m, n for the auxiliary angle `theta` (rad, 0 < theta <= pi/2).
 
@@ -100,6 +103,7 @@ def hertz_coefficients(theta):
     return m, g * m
 
 
+@functools.partial(jax.jit, static_argnames=("max_ratio",))
 def hertz_semi_axes(curvature_x, curvature_y, normal_load, young, poisson_ratio,
                     max_ratio: float = 50.0):
     """Semi-axes (a along x = rolling direction, b along y) of a Hertz contact of like materials.
@@ -127,11 +131,11 @@ def hertz_semi_axes(curvature_x, curvature_y, normal_load, young, poisson_ratio,
     # Smooth clip of log(B/A) into [-log(max_ratio), log(max_ratio)] (softplus corners).
     lim = jnp.log(max_ratio)
     # B/A > 0 enforced by a sharp softplus (exact to 1e-20 for B/A > 1); then log(B/A) is
-    # clipped with softplus corners of width 1/4 (negligible inside the range).
+    # clipped with softplus corners of width 1/10 (below 1e-8 for |log(B/A)| < lim - 1.8).
     ratio = jnp.logaddexp(b_raw / a_cur * 50.0, 0.0) / 50.0
     log_r = jnp.log(ratio)
-    log_r = (log_r - jax.nn.softplus(4.0 * (log_r - lim)) / 4.0
-             + jax.nn.softplus(4.0 * (-log_r - lim)) / 4.0)
+    log_r = (log_r - jax.nn.softplus(10.0 * (log_r - lim)) / 10.0
+             + jax.nn.softplus(10.0 * (-log_r - lim)) / 10.0)
     b_cur = a_cur * jnp.exp(log_r)
     total = a_cur + b_cur
     cos_theta = jnp.abs(b_cur - a_cur) / total

@@ -21,6 +21,7 @@ held (no asymptotic formulas).
     V.K. Garg, R.V. Dukkipati, *Dynamics of Railway Vehicle Systems*, Academic Press 1984.
 """
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -78,6 +79,7 @@ def _spline_data():
 _KNOTS, _COEF = _spline_data()
 
 
+@jax.jit
 def kalker_coefficients(a_over_b, poisson_ratio):
     """Kalker's linear creep coefficients at semi-axis ratio a/b and Poisson's ratio.
 

@@ -174,21 +174,45 @@ def gaussian_smooth(values: Float[Array, "n ..."], h: float, width: float):
 
 
 def natural_spline_coefficients_np(x, values):
-    """NumPy twin of the spline fit for small constant tables (no JAX work at import time)."""
+    """NumPy twin of the spline fit (Thomas algorithm), for host-side preprocessing.
+
+    Used where no JAX work is wanted (constant tables at import time) or where resampling on
+    the host lets one compiled function serve inputs of any length.
+    """
     x = np.asarray(x, dtype=float)
     values = np.asarray(values, dtype=float)
     n = x.shape[0]
     flat = values.reshape(n, -1)
     h = np.diff(x)
     slopes = (flat[1:] - flat[:-1]) / h[:, None]
-    mat = np.zeros((n, n))
-    mat[0, 0] = mat[-1, -1] = 1.0
-    rhs = np.zeros_like(flat)
-    for i in range(1, n - 1):
-        mat[i, i - 1], mat[i, i], mat[i, i + 1] = h[i - 1], 2.0 * (h[i - 1] + h[i]), h[i]
-        rhs[i] = 6.0 * (slopes[i] - slopes[i - 1])
-    m = np.linalg.solve(mat, rhs)
+    # Interior unknowns M_1 .. M_{n-2}; natural ends M_0 = M_{n-1} = 0.
+    diag = 2.0 * (h[:-1] + h[1:])
+    rhs = 6.0 * (slopes[1:] - slopes[:-1])
+    m_in = np.zeros_like(rhs)
+    if rhs.shape[0] > 0:
+        c = np.zeros(rhs.shape[0])
+        d = np.zeros_like(rhs)
+        c[0], d[0] = h[1] / diag[0], rhs[0] / diag[0]
+        for i in range(1, rhs.shape[0]):
+            denom = diag[i] - h[i] * c[i - 1]
+            c[i] = h[i + 1] / denom if i + 1 < h.shape[0] else 0.0
+            d[i] = (rhs[i] - h[i] * d[i - 1]) / denom
+        m_in[-1] = d[-1]
+        for i in range(rhs.shape[0] - 2, -1, -1):
+            m_in[i] = d[i] - c[i] * m_in[i + 1]
+    zero = np.zeros_like(flat[:1])
+    m = np.concatenate([zero, m_in, zero])
     hh = h[:, None]
     coef = np.stack([flat[:-1], slopes - hh * (2.0 * m[:-1] + m[1:]) / 6.0, 0.5 * m[:-1],
                      (m[1:] - m[:-1]) / (6.0 * hh)], axis=1)
     return coef.reshape((n - 1, 4) + values.shape[1:])
+
+
+def eval_spline_np(x, coef, xq):
+    """Evaluate a `natural_spline_coefficients_np` spline at `xq` (NumPy, end cubics extended)."""
+    x = np.asarray(x, dtype=float)
+    xq = np.asarray(xq, dtype=float)
+    i = np.clip(np.searchsorted(x, xq, side="right") - 1, 0, x.shape[0] - 2)
+    t = (xq - x[i]).reshape(xq.shape + (1,) * (coef.ndim - 2))
+    c = coef[i]
+    return c[:, 0] + t * (c[:, 1] + t * (c[:, 2] + t * c[:, 3]))

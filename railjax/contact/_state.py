@@ -18,6 +18,12 @@ POISSON_STEEL = 0.28
 NORMAL_LOAD_REF = 8.0e4
 
 
+@jax.jit
+def _hertz_kalker(curvature_x, curvature_y, normal_load, young, poisson_ratio):
+    a, b = hertz_semi_axes(curvature_x, curvature_y, normal_load, young, poisson_ratio)
+    return a, b, kalker_coefficients(a / b, poisson_ratio)
+
+
 class ContactPoint(NamedTuple):
     """The contact on one wheel at a given lateral shift.
 
@@ -113,11 +119,10 @@ class ConicalProfile(AbstractContactGeometry):
         self.contact_half_distance = jnp.asarray(contact_half_distance, dtype=float)
         self.rail_radius = jnp.asarray(rail_radius, dtype=float)
         self.normal_load = jnp.asarray(normal_load, dtype=float)
-        angle = jnp.arctan(self.conicity)
-        a, b = hertz_semi_axes(jnp.cos(angle) / self.r0, 1.0 / self.rail_radius,
-                               self.normal_load, young, poisson_ratio)
-        self.a, self.b = a, b
-        self.kalker = kalker_coefficients(a / b, poisson_ratio)
+        self.a, self.b, self.kalker = _hertz_kalker(
+            jnp.cos(jnp.arctan(self.conicity)) / self.r0, 1.0 / self.rail_radius,
+            self.normal_load, jnp.asarray(young, dtype=float),
+            jnp.asarray(poisson_ratio, dtype=float))
 
     def __call__(self, y) -> ContactState:
         y = jnp.asarray(y, dtype=float)

@@ -1,0 +1,146 @@
+"""Creep-force laws: the linear limit, saturation, smoothness at zero; flange contact; plot."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jax.test_util import check_grads
+
+import railjax.contact as rc
+
+ALL_LAWS = (rc.LinearKalker(), rc.VermeulenJohnson(), rc.ShenHedrickElkins(), rc.Polach())
+SATURATING = ALL_LAWS[1:]
+# A wheel on a rail head: 80 kN, a = 6 mm, b = 4 mm, steel, mu = 0.3.
+CONTACT = dict(normal_load=8e4, a=6e-3, b=4e-3, shear_modulus=8.2e10, poisson_ratio=0.28,
+               friction=0.3)
+
+
+def _forces(law, creep):
+    return jnp.stack(law(creep[0], creep[1], creep[2], **CONTACT))
+
+
+def _kalker(creep):
+    c11, c22, c23, c33 = (float(c) for c in rc.kalker_coefficients(6 / 4, 0.28))
+    g, a, b = CONTACT["shear_modulus"], CONTACT["a"], CONTACT["b"]
+    ab = a * b
+    fx = -g * ab * c11 * creep[0]
+    fy = -g * ab * c22 * creep[1] - g * ab**1.5 * c23 * creep[2]
+    mz = g * ab**1.5 * c23 * creep[1] - g * ab**2 * c33 * creep[2]
+    return np.array([fx, fy, mz])
+
+
+@pytest.mark.parametrize("law", SATURATING, ids=lambda l: type(l).__name__)
+@pytest.mark.parametrize("direction", [(1, 0, 0), (0, 1, 0), (0, 0, 1), (0.6, -0.8, 0),
+                                       (0.3, 0.5, 2.0)])
+def test_saturation_laws_tend_to_kalker_at_small_creepage(law, direction):
+    if isinstance(law, rc.VermeulenJohnson) and direction[2] != 0:
+        pytest.skip("Vermeulen-Johnson has no spin")
+    direction = np.array(direction, dtype=float)
+    errors = []
+    for scale in (1e-4, 1e-5, 1e-6):
+        creep = scale * direction
+        lin = _kalker(creep)
+        got = np.asarray(_forces(law, jnp.asarray(creep)))
+        if isinstance(law, rc.VermeulenJohnson):  # no spin moment in the 1964 theory
+            lin, got = lin[:2], got[:2]
+        errors.append(np.max(np.abs(got - lin)) / np.max(np.abs(lin)))
+    # The deviation is O(creepage): it shrinks tenfold per decade, and is tiny at 1e-6.
+    assert errors[-1] < 2e-3
+    assert errors[0] > errors[1] > errors[2]
+
+
+@pytest.mark.parametrize("law", ALL_LAWS, ids=lambda l: type(l).__name__)
+def test_jacobian_at_zero_is_kalker_linear(law):
+    jac = np.asarray(jax.jacfwd(lambda c: _forces(law, c))(jnp.zeros(3)))
+    expected = np.stack([_kalker(e) for e in np.eye(3)], axis=1)
+    if isinstance(law, rc.VermeulenJohnson):
+        expected[:, 2] = 0.0
+        expected[2, :] = 0.0
+    np.testing.assert_allclose(jac, expected, rtol=1e-6, atol=1e-9 * np.abs(expected).max())
+    hess = np.asarray(jax.hessian(lambda c: _forces(law, c))(jnp.zeros(3)))
+    assert np.all(np.isfinite(hess))
+
+
+@pytest.mark.parametrize("law", SATURATING, ids=lambda l: type(l).__name__)
+def test_saturation_at_large_creepage(law):
+    limit = CONTACT["friction"] * CONTACT["normal_load"]
+    for creep in ((0.05, 0.0, 0.0), (0.0, -0.05, 0.0), (0.03, 0.04, 0.0)):
+        f = np.asarray(_forces(law, jnp.asarray(creep)))
+        total = np.hypot(f[0], f[1])
+        # The cubic laws saturate at mu N (1 + O(smoothing)) (their smoothed |u|).
+        assert total <= limit * (1 + 1e-4)
+        assert total > 0.9 * limit
+        # Opposes the creepage.
+        assert np.dot(f[:2], creep[:2]) < 0
+
+
+@pytest.mark.parametrize("law", ALL_LAWS, ids=lambda l: type(l).__name__)
+def test_creep_laws_gradients_match_finite_differences(law):
+    def f(c):
+        return _forces(law, c)
+
+    for creep in ((1e-3, -2e-3, 0.1), (4e-3, 1e-3, -0.5)):
+        check_grads(f, (jnp.asarray(creep),), order=1, modes=("fwd", "rev"), eps=1e-7,
+                    rtol=1e-4)
+
+
+def test_shen_hedrick_elkins_cubic_values():
+    # Shen et al. (1983): F = mu N (u - u^2/3 + u^3/27), u = F_lin / (mu N), for u < 3.
+    law = rc.ShenHedrickElkins(smoothing=1e-12)
+    limit = CONTACT["friction"] * CONTACT["normal_load"]
+    creep = np.array([0.0, 1.5e-3, 0.0])
+    lin = np.hypot(*_kalker(creep)[:2])
+    u = lin / limit
+    assert u < 3
+    f = np.asarray(_forces(law, jnp.asarray(creep)))
+    assert np.hypot(f[0], f[1]) == pytest.approx(limit * (u - u**2 / 3 + u**3 / 27), rel=1e-9)
+
+
+def test_polach_reduction_factors_scale_the_initial_slope():
+    law = rc.Polach(k_a=0.8, k_s=0.4)
+    creep = jnp.array([1e-7, 0.0, 0.0])
+    f = float(_forces(law, creep)[0])
+    assert f == pytest.approx(0.5 * (0.8 + 0.4) * _kalker(np.asarray(creep))[0], rel=1e-4)
+    with pytest.raises(ValueError, match="k_s"):
+        rc.Polach(k_a=0.5, k_s=0.8)
+
+
+def test_flange_contact_dead_band_and_convergence():
+    k, gap = 1.0e7, 0.008
+    for s in (1e-3, 1e-4, 1e-5):
+        flange = rc.FlangeContact(stiffness=k, clearance=gap, smoothing=s)
+        y = jnp.array([0.0, 0.005, 0.01, -0.012])
+        exact = -k * np.sign(y) * np.maximum(np.abs(y) - gap, 0.0)
+        err = np.max(np.abs(np.asarray(flange(y)) - exact))
+        # The smoothed corner differs from the dead band by at most k s / 2 (at |y| = gap).
+        assert err <= 0.5 * k * s * (1 + 1e-9)
+    # Inside the dead band the residual stiffness is k (1 - gap / sqrt(gap^2 + s^2)), analytic.
+    dfdy = jax.grad(lambda y: flange(y))(0.0)
+    assert float(dfdy) == pytest.approx(-k * (1 - gap / np.hypot(gap, 1e-5)), rel=1e-6)
+    assert float(jax.grad(lambda y: flange(y))(0.012)) == pytest.approx(-k, rel=1e-5)
+    with pytest.raises(ValueError, match="smoothing"):
+        rc.FlangeContact(stiffness=k, clearance=gap, smoothing=0.0)
+    with pytest.raises(ValueError, match="clearance"):
+        rc.FlangeContact(stiffness=k, clearance=-1.0, smoothing=1e-4)
+
+
+def test_plot_contact_geometry_draws_the_fan_of_contacts():
+    matplotlib = pytest.importorskip("matplotlib")
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    u = np.linspace(-0.06, 0.06, 121)
+    wheel = rc.Profile.from_points(u, 0.05 * u, kind="wheel")
+    v = np.linspace(-0.0009, 0.0009, 181)
+    rail = rc.Profile.from_points(v, np.sqrt(1e-6 - v**2) - 1e-3, kind="rail", step=2e-5,
+                                  gauge_y=-0.0355)
+    table = rc.contact_geometry(wheel, rail, y=np.linspace(-0.008, 0.008, 161), smoothing=0.0)
+    fig, axes = plt.subplots(1, 2)
+    out = rc.plot_contact_geometry(axes, table, num_lines=11)
+    assert len(out) == 2
+    # Two profiles plus one line per sampled shift; delta_r drawn raw and smoothed.
+    assert len(axes[0].get_lines()) == 2 + 11
+    assert len(axes[1].get_lines()) == 1
+    plt.close(fig)
+    with pytest.raises(ValueError, match="side"):
+        rc.plot_contact_geometry(axes[0], table, side="middle")
