@@ -118,6 +118,16 @@ def _jsonable(x):
     return v if math.isfinite(v) else None
 
 
+def _have_matplotlib() -> bool:
+    import importlib.util
+
+    if importlib.util.find_spec("matplotlib") is not None:
+        return True
+    _echo("note: matplotlib is not installed, so no PNG is written "
+          "(pip install 'railjax[plot]')", err=True)
+    return False
+
+
 def _figure(width=7.5, height=4.8, ncols=1):
     # matplotlib's object API (no pyplot): no GUI backend, nothing global changes.
     from matplotlib.figure import Figure
@@ -281,11 +291,13 @@ def _cmd_critical_speed(args) -> int:
 def _write_critical_outputs(out, command, model, overrides, v_range, cs, speed_unit, full):
     from . import io, plotting
 
-    files = ["summary.json", "diagram.png", "results.npz"]
-    title = _title(model.name, overrides, cs)
-    _plot_diagram_pair(out / "diagram.png", cs, model.state_names, speed_unit, title)
-    if full:
-        files += _extra_plots(out, cs, model.state_names, speed_unit, plotting)
+    files = ["summary.json", "results.npz"]
+    if _have_matplotlib():
+        title = _title(model.name, overrides, cs)
+        _plot_diagram_pair(out / "diagram.png", cs, model.state_names, speed_unit, title)
+        files.append("diagram.png")
+        if full:
+            files += _extra_plots(out, cs, model.state_names, speed_unit, plotting)
     io.save({"critical_speeds": cs, "model": model.name, "state_names": model.state_names,
              "overrides": overrides}, out / "results.npz")
     _write_json(out / "summary.json", _summary(command, model, overrides, v_range, cs, files))
@@ -341,6 +353,8 @@ def _cmd_diagram(args) -> int:
             else None
         overrides = saved["overrides"]
         names = tuple(saved["state_names"])
+        if not _have_matplotlib():
+            raise UserError("diagram --from needs matplotlib: pip install 'railjax[plot]'")
         out = _out_dir(args.out)
         from . import plotting
 
@@ -411,8 +425,10 @@ def _cmd_sweep(args) -> int:
     out = _out_dir(args.out)
     table = {"axes": {k: v.tolist() for k, v in axes},
              "v_lin_m_s": results["v_lin"].tolist(), "v_nlin_m_s": results["v_nlin"].tolist()}
-    files = ["sweep.json", "sweep.png"]
-    _plot_sweep(out / "sweep.png", axes, results, model.name, args.no_cycles)
+    files = ["sweep.json"]
+    if _have_matplotlib():
+        _plot_sweep(out / "sweep.png", axes, results, model.name, args.no_cycles)
+        files.append("sweep.png")
     _write_json(out / "sweep.json", {"railjax_version": rj.__version__, "command": "sweep",
                                      "model": model.name, "overrides": overrides,
                                      "v_range_m_s": list(v_range), **table,
@@ -513,7 +529,7 @@ def _cmd_conicity(args) -> int:
         _echo(f"  {1e3 * a:15.2f}{tb:12.4f}{tc:12.4f}")
     out = _out_dir(args.out)
     files = ["conicity.json"]
-    if not args.no_plot:
+    if not args.no_plot and _have_matplotlib():
         from . import plotting
 
         fig, axs = _figure(13.0, 4.8, ncols=2)
@@ -562,7 +578,7 @@ def _cmd_demo(args) -> int:
 
     import railjax as rj
 
-    from . import io, plotting
+    from . import io
 
     progress = _Progress(args.quiet)
     params = {"alpha": jnp.asarray(-1.4)}
@@ -596,15 +612,11 @@ def _cmd_demo(args) -> int:
     _echo("  between alpha = -1 and 0 the rest state and a large cycle are both stable: the "
           "analogue of v_nlin < v < v_lin")
     out = _out_dir(args.out)
-    fig, (a, b) = _figure(13.0, 5.0, ncols=2)
-    plotting.plot_bifurcation_diagram(a, eq, cyc, parameter_label="parameter α",
-                                      amplitude_scale=1.0, amplitude_label="max |x| over a cycle",
-                                      state_names=("x", "y"), state="x")
-    a.set_title("subcritical Hopf: r' = r (α + 2r² − r⁴), θ' = 1", fontsize=10)
-    plotting.plot_multipliers(b, cyc, parameter_label="parameter α")
-    fig.savefig(out / "demo_diagram.png", dpi=130)
+    files = ["demo_results.npz", "demo_summary.json"]
+    if _have_matplotlib():
+        _plot_demo(out / "demo_diagram.png", eq, cyc)
+        files.insert(0, "demo_diagram.png")
     io.save({"equilibria": eq, "cycles": cyc}, out / "demo_results.npz")
-    files = ["demo_diagram.png", "demo_results.npz", "demo_summary.json"]
     _write_json(out / "demo_summary.json", {
         "command": "demo", "problem": "r' = r (alpha + 2 r^2 - r^4), theta' = 1",
         "hopf_alpha": h.p, "lyapunov": h.lyapunov,
@@ -613,6 +625,18 @@ def _cmd_demo(args) -> int:
     })
     _echo(f"wrote {', '.join(str(out / f) for f in files)}")
     return EXIT_OK
+
+
+def _plot_demo(path, eq, cyc):
+    from . import plotting
+
+    fig, (a, b) = _figure(13.0, 5.0, ncols=2)
+    plotting.plot_bifurcation_diagram(a, eq, cyc, parameter_label="parameter α",
+                                      amplitude_scale=1.0, amplitude_label="max |x| over a cycle",
+                                      state_names=("x", "y"), state="x")
+    a.set_title("subcritical Hopf: r' = r (α + 2r² − r⁴), θ' = 1", fontsize=10)
+    plotting.plot_multipliers(b, cyc, parameter_label="parameter α")
+    fig.savefig(path, dpi=130)
 
 
 def _cmd_models(args) -> int:

@@ -19,7 +19,6 @@ dashed, the Hopf point (`v_lin`) and the fold of cycles (`v_nlin`) marked with t
 
 import numpy as np
 
-
 _SPEED_FACTORS = {"m/s": 1.0, "km/h": 3.6}
 _EQ_COLOR = "black"
 _CYCLE_COLOR = "tab:blue"
@@ -306,7 +305,8 @@ def plot_multiplier_moduli(
                 label=f"|μ| rank {k + 1}" + (" (largest)" if k == 0 else ""))
     ax.axhline(1.0, color="k", lw=1.0, ls="--", label="|μ| = 1 (stability boundary)")
     for sp in cycles.special_points:
-        text = f"{sp.kind.replace('_', ' ')}: {_format_parameter(sp.p, speed_unit, parameter_label)}"
+        value = _format_parameter(sp.p, speed_unit, parameter_label)
+        text = f"{sp.kind.replace('_', ' ')}: {value}"
         ax.axvline(xs * sp.p, color=_FOLD_COLOR, lw=1.0, ls=":", label=text)
     if log:
         ax.set_yscale("log")
@@ -328,21 +328,22 @@ def plot_eigenvalues(
     *,
     speed_unit: str = "m/s",
     parameter_label: str | None = None,
-    num_shown: int = 6,
+    num_shown: int | None = None,
 ):
     """Real parts of the Jacobian's eigenvalues along an equilibrium branch.
 
     An equilibrium is stable where all real parts are negative; at a Hopf point a complex
     pair crosses zero (marked, with its frequency). The vertical range is fitted to the
     `num_shown` eigenvalues with the largest real parts, since stiff modes (real parts of
-    -1e3 1/s and below) would otherwise squash the crossing.
+    -1e3 1/s and below) would otherwise squash the crossing; the others run off the bottom.
 
     **Arguments:**
 
     - `ax`: a matplotlib `Axes`.
     - `equilibria`: an `EquilibriumBranch`.
     - `speed_unit`, `parameter_label`: as in `plot_bifurcation_diagram`.
-    - `num_shown`: how many of the leading eigenvalues set the vertical range.
+    - `num_shown`: how many of the leading eigenvalues set the vertical range (default:
+        a third of them, at least 2).
 
     **Returns:** `ax`.
     """
@@ -369,10 +370,14 @@ def plot_eigenvalues(
             continue
         ax.plot(xs * sp.p, 0.0, "o", color=_HOPF_COLOR, ms=8, zorder=5)
         ax.annotate(f"Hopf: {_format_parameter(sp.p, speed_unit, parameter_label)}\n"
-                    f"f = {sp.frequency:.3g} Hz", (xs * sp.p, 0.0), xytext=(8, -30),
-                    textcoords="offset points", fontsize=8.5, color=_HOPF_COLOR)
+                    f"f = {sp.frequency:.3g} Hz", (xs * sp.p, 0.0), xytext=(10, 12),
+                    textcoords="offset points", fontsize=8.5, color=_HOPF_COLOR,
+                    bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": _HOPF_COLOR,
+                          "lw": 0.6})
         handles.append(Line2D([], [], marker="o", color=_HOPF_COLOR, ls="none",
                               label="Hopf point"))
+    if num_shown is None:
+        num_shown = max(2, n // 3)
     shown = re[:, : min(num_shown, n)]
     shown = shown[np.isfinite(shown)]
     if shown.size:
