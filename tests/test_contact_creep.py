@@ -1,10 +1,12 @@
 """Creep-force laws: the linear limit, saturation, smoothness at zero; flange contact; plot."""
 
+import functools
+
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from jax.test_util import check_grads
 
 import railjax.contact as rc
 
@@ -15,8 +17,15 @@ CONTACT = dict(normal_load=8e4, a=6e-3, b=4e-3, shear_modulus=8.2e10, poisson_ra
                friction=0.3)
 
 
+@eqx.filter_jit
 def _forces(law, creep):
     return jnp.stack(law(creep[0], creep[1], creep[2], **CONTACT))
+
+
+@eqx.filter_jit
+def _jacobians(law, creep):
+    f = functools.partial(_forces, law)
+    return jax.jacfwd(f)(creep), jax.jacrev(f)(creep), jax.hessian(f)(creep)
 
 
 def _kalker(creep):
@@ -51,13 +60,13 @@ def test_saturation_laws_tend_to_kalker_at_small_creepage(law, direction):
 
 @pytest.mark.parametrize("law", ALL_LAWS, ids=lambda l: type(l).__name__)
 def test_jacobian_at_zero_is_kalker_linear(law):
-    jac = np.asarray(jax.jacfwd(lambda c: _forces(law, c))(jnp.zeros(3)))
+    jac, jac_rev, hess = (np.asarray(j) for j in _jacobians(law, jnp.zeros(3)))
     expected = np.stack([_kalker(e) for e in np.eye(3)], axis=1)
     if isinstance(law, rc.VermeulenJohnson):
         expected[:, 2] = 0.0
         expected[2, :] = 0.0
     np.testing.assert_allclose(jac, expected, rtol=1e-6, atol=1e-9 * np.abs(expected).max())
-    hess = np.asarray(jax.hessian(lambda c: _forces(law, c))(jnp.zeros(3)))
+    np.testing.assert_allclose(jac_rev, jac, rtol=1e-12, atol=1e-12 * np.abs(jac).max())
     assert np.all(np.isfinite(hess))
 
 
@@ -76,12 +85,15 @@ def test_saturation_at_large_creepage(law):
 
 @pytest.mark.parametrize("law", ALL_LAWS, ids=lambda l: type(l).__name__)
 def test_creep_laws_gradients_match_finite_differences(law):
-    def f(c):
-        return _forces(law, c)
-
     for creep in ((1e-3, -2e-3, 0.1), (4e-3, 1e-3, -0.5)):
-        check_grads(f, (jnp.asarray(creep),), order=1, modes=("fwd", "rev"), eps=1e-7,
-                    rtol=1e-4)
+        creep = jnp.asarray(creep)
+        jac, jac_rev, _ = (np.asarray(j) for j in _jacobians(law, creep))
+        steps = np.array([1e-8, 1e-8, 1e-6])
+        fd = np.stack([(np.asarray(_forces(law, creep + h * e)) - np.asarray(
+            _forces(law, creep - h * e))) / (2 * h) for h, e in zip(steps, np.eye(3))], axis=1)
+        scale = np.abs(fd).max()
+        np.testing.assert_allclose(jac, fd, rtol=1e-5, atol=1e-6 * scale)
+        np.testing.assert_allclose(jac_rev, jac, rtol=1e-12, atol=1e-12 * scale)
 
 
 def test_shen_hedrick_elkins_cubic_values():

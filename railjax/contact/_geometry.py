@@ -154,31 +154,62 @@ def _build(left: _Side, right: _Side, u_left, u_right, y, normal_load, young, po
     return jnp.concatenate([pl, pr, extra], axis=-1), jnp.stack([kl, kr], axis=-1)
 
 
+class _TableData:
+    """Build inputs and raw results of a table, kept out of the traced leaves.
+
+    Stored as a static field (hashed by identity), so a `ContactTable` passed to a jitted
+    function flattens to three arrays only (the spline); per-call overhead grows with leaves.
+    """
+
+    def __init__(self, y, raw, left, right):
+        self.y, self.raw, self.left, self.right = y, raw, left, right
+
+    def __hash__(self):
+        return id(self)
+
+    def __eq__(self, other):
+        return self is other
+
+
 class ContactTable(AbstractContactGeometry):
     """Tabulated rigid contact geometry of a wheelset on a track, C2 in the lateral shift y.
 
     Built by `contact_geometry`. Calling `table(y)` evaluates one multi-channel cubic spline
     (O(1): one index, one gather) and returns a `ContactState`; `y` is clipped to the table's
-    range. The raw (unsmoothed) rigid results are kept in `y` and `raw` for plots and for
-    `equivalent_conicity`.
+    range. Only the spline is a traced leaf (three arrays), which keeps the cost of passing a
+    table into a jitted function low. The raw (unsmoothed) rigid results are kept, for plots
+    and `table_conicity`, in `y` and `raw` (see also `rigid()`).
 
-    **Fields:**
+    **Fields / properties:**
 
-    - `spline`: the smoothed channels; `y`, `raw`: grid (m) and raw channels.
+    - `spline`: the smoothed channels.
     - `smoothing`: Gaussian smoothing width (m) used.
-    - `normal_load`, `young`, `poisson_ratio`: material and reference load of a, b.
-    - `left`, `right`: the profiles and their placement (for plotting).
+    - `normal_load` (N), `young` (Pa), `poisson_ratio`: reference load and material of a, b.
+    - `y`, `raw`: grid (m) and raw rigid channels; `left`, `right`: profiles and placement.
     """
 
     spline: UniformSpline
-    y: jax.Array
-    raw: jax.Array
     smoothing: float = eqx.field(static=True)
-    normal_load: jax.Array
-    young: jax.Array
-    poisson_ratio: jax.Array
-    left: _Side
-    right: _Side
+    normal_load: float = eqx.field(static=True)
+    young: float = eqx.field(static=True)
+    poisson_ratio: float = eqx.field(static=True)
+    data: _TableData = eqx.field(static=True)
+
+    @property
+    def y(self):
+        return self.data.y
+
+    @property
+    def raw(self):
+        return self.data.raw
+
+    @property
+    def left(self) -> _Side:
+        return self.data.left
+
+    @property
+    def right(self) -> _Side:
+        return self.data.right
 
     def _unpack(self, values) -> ContactState:
         def point(offset):
@@ -291,7 +322,8 @@ def contact_geometry(wheel, rail, *, gauge=1.435, flange_back=1.360, r0=0.46, y=
                    right, y)
     smooth = gaussian_smooth(raw, spacing, float(smoothing))
     spline = UniformSpline.fit(y[0], spacing, smooth)
-    return ContactTable(spline, yj, raw, float(smoothing), *args, left, right)
+    return ContactTable(spline, float(smoothing), float(normal_load), float(young),
+                        float(poisson_ratio), _TableData(yj, raw, left, right))
 
 
 def _check_contact(raw, knots, sizes, left, right, y):

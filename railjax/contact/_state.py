@@ -78,7 +78,7 @@ class AbstractContactGeometry(eqx.Module):
     `ContactTable` (from real profiles, `contact_geometry`) and `ConicalProfile` (analytic).
     """
 
-    normal_load: eqx.AbstractVar[jax.Array]
+    normal_load: eqx.AbstractVar[float]
 
     @abc.abstractmethod
     def __call__(self, y) -> ContactState:
