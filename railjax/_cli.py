@@ -109,12 +109,14 @@ def _jsonable(x):
         return [_jsonable(v) for v in x]
     if isinstance(x, bool) or x is None or isinstance(x, str):
         return x
+    import numpy as np
+
+    if isinstance(x, (int, np.integer)):
+        return int(x)
     try:
         v = float(x)
     except (TypeError, ValueError):
         return str(x)
-    if isinstance(x, int) or (hasattr(x, "dtype") and x.dtype.kind in "iu"):
-        return int(x)
     return v if math.isfinite(v) else None
 
 

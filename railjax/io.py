@@ -44,7 +44,8 @@ def _known_classes() -> dict:
     try:
         from . import tuning
 
-        classes += [getattr(tuning, name) for name in ("CriticalSpeeds", "SweepResult")
+        classes += [getattr(tuning, name) for name in
+                    ("CriticalSpeeds", "HopfGuess", "FoldGuess", "SweepResult")
                     if name in vars(tuning)]
     except ImportError:  # pragma: no cover - the tuning package is optional here
         pass

@@ -83,12 +83,23 @@ def _draw_branch(ax, x, y, stable, color, lw=1.8):
 
 
 def _nearest_amplitude(cycles, sp, i_state: int) -> float:
-    """Amplitude of the cycle branch next to a special point (for placing its marker)."""
-    p = np.asarray(cycles.p)
+    """Amplitude of the cycle branch at a special point (for placing its marker): the mean
+    of the two branch points that bracket it."""
     amp = np.asarray(cycles.amplitude)[:, i_state]
-    lo, hi = max(sp.index - 1, 0), min(sp.index + 3, len(p))
-    k = lo + int(np.argmin(np.abs(p[lo:hi] - sp.p)))
-    return float(amp[k])
+    i = min(max(sp.index, 0), len(amp) - 1)
+    return float(0.5 * (amp[i] + amp[min(i + 1, len(amp) - 1)]))
+
+
+def _hopf_kind(sp, cycles) -> str:
+    """"subcritical " or "supercritical ": from the cycle branch when there is one (the
+    cycles emanate below the Hopf parameter for a subcritical point), else from the sign of
+    the first Lyapunov coefficient (which needs a C^3 vector field to mean anything)."""
+    if cycles is not None:
+        p = np.asarray(cycles.p)
+        near = p[: min(3, len(p))]
+        if near.size and abs(float(near[0]) - sp.p) < 0.05 * (1 + abs(sp.p)):
+            return "subcritical " if float(near[-1]) < sp.p else "supercritical "
+    return {True: "subcritical ", False: "supercritical ", None: ""}[sp.subcritical]
 
 
 def plot_bifurcation_diagram(
@@ -157,7 +168,7 @@ def plot_bifurcation_diagram(
     speed = parameter_label is None
     for sp in equilibria.special_points:
         if sp.kind == "hopf":
-            kind = {True: "subcritical ", False: "supercritical ", None: ""}[sp.subcritical]
+            kind = _hopf_kind(sp, cycles)
             marks.append((sp.p, abs(float(sp.y[i])), _HOPF_COLOR, "o",
                           f"{kind}Hopf" + (", v_lin" if speed else ""),
                           "v_lin" if speed else "Hopf", (8, 14)))
@@ -174,10 +185,10 @@ def plot_bifurcation_diagram(
             marks.append((sp.p, _nearest_amplitude(cycles, sp, i),
                           _FOLD_COLOR if sp.kind == "fold" else "tab:purple", "D",
                           names.get(sp.kind, sp.kind), tags.get(sp.kind, sp.kind), (-10, 6)))
-    for pk, ak, color, marker, name, tag, offset in marks:
+    for pk, ak, color, marker, what, tag, offset in marks:
         # The values go into the legend, which cannot overlap the curves' labels; the marker
         # itself gets a short tag.
-        label = f"{name}: {_format_parameter(pk, speed_unit, parameter_label)}"
+        label = f"{what}: {_format_parameter(pk, speed_unit, parameter_label)}"
         ax.plot(xs * pk, amplitude_scale * ak, marker=marker, color=color, ms=8,
                 ls="none", zorder=5)
         handles.append(Line2D([], [], marker=marker, color=color, ls="none", ms=8,
@@ -465,12 +476,11 @@ def plot_sweep_heatmap(
     **Arguments:**
 
     - `ax`: a matplotlib `Axes`.
-    - `result`: a 2-d array of values `z[a, b]` (`a` along `y`, `b` along `x`), or a sweep
-        result with a `values` dict of 2-d grids and `axes` (see `rj.sweep`), in which case
-        `field` picks the grid (default: the first).
-    - `field`: which quantity of a sweep result to draw.
-    - `x`, `y`: the swept values of the second and first axis (default: from the result,
-        else indices).
+    - `result`: a 2-d array of values `z[a, b]` (`a` along `y`, `b` along `x`), or a dict
+        of such grids (`{"v_lin": ..., "v_nlin": ...}`), in which case `field` picks one
+        (default: the first).
+    - `field`: which grid of a dict to draw.
+    - `x`, `y`: the swept values of the second and first axis (default: indices).
     - `xlabel`, `ylabel`, `label`: axis and colour bar labels.
     - `scale`: factor applied to the values (`3.6` for m/s to km/h).
     - `cmap`: colour map; NaN cells (failed points) are drawn grey.
@@ -478,8 +488,8 @@ def plot_sweep_heatmap(
 
     **Returns:** `ax`.
     """
-    grid, x, y, xlabel, ylabel, label = _sweep_grid(result, field, x, y, xlabel, ylabel,
-                                                    label)
+    grid, field = _sweep_grid(result, field)
+    label = label or field
     z = scale * np.asarray(grid, dtype=float)
     if z.ndim != 2:
         raise ValueError(f"plot_sweep_heatmap needs a 2-d grid, got shape {z.shape}")
@@ -516,23 +526,15 @@ def _edges(c: np.ndarray) -> np.ndarray:
     return np.concatenate([[2 * c[0] - mid[0]], mid, [2 * c[-1] - mid[-1]]])
 
 
-def _sweep_grid(result, field, x, y, xlabel, ylabel, label):
-    """Unpack a plain array or a sweep result into `(grid, x, y, labels...)`."""
-    if isinstance(result, np.ndarray) or not hasattr(result, "values"):
-        return np.asarray(result), x, y, xlabel, ylabel, label
-    values = result.values
-    if field is None:
-        field = next(iter(values))
-    if field not in values:
-        raise ValueError(f"unknown field {field!r}; the sweep holds {tuple(values)}")
-    axes = getattr(result, "axes", None) or {}
-    names = list(axes)
-    if len(names) >= 2:
-        ylabel = ylabel or names[0]
-        xlabel = xlabel or names[1]
-        y = np.asarray(axes[names[0]]) if y is None else y
-        x = np.asarray(axes[names[1]]) if x is None else x
-    return np.asarray(values[field]), x, y, xlabel, ylabel, label or field
+def _sweep_grid(result, field):
+    """The 2-d grid to draw: `result` itself, or `result[field]` for a dict of grids."""
+    if isinstance(result, dict):
+        if field is None:
+            field = next(iter(result))
+        if field not in result:
+            raise ValueError(f"unknown field {field!r}; the sweep holds {tuple(result)}")
+        return np.asarray(result[field]), field
+    return np.asarray(result), field
 
 
 def plot_contact_geometry(ax, table, **kwargs):
