@@ -398,7 +398,7 @@ def plot_eigenvalues(
     ax.set_xlabel(xlabel)
     ax.set_ylabel("Re λ [1/s]" if parameter_label is None else "Re λ")
     ax.grid(True, alpha=0.3)
-    ax.legend(handles=handles, fontsize=8, loc="lower left", framealpha=0.9)
+    ax.legend(handles=handles, fontsize=8, loc="best", framealpha=0.9)
     return ax
 
 

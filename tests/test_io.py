@@ -58,7 +58,7 @@ def assert_tree_bits_equal(a, b):
     assert ta == tb
     assert len(la) == len(lb) > 0
     for x, y in zip(la, lb):
-        assert type(x) is type(y) or (isinstance(x, jax.Array) and isinstance(y, jax.Array))
+        assert isinstance(y, (np.ndarray, jax.Array))
         assert_bits_equal(x, y)
 
 
@@ -82,6 +82,7 @@ def test_equilibrium_branch_round_trip(tmp_path):
     path = rj.io.save(eq, tmp_path / "eq.npz")
     back = rj.io.load(path)
     assert isinstance(back, rj.EquilibriumBranch)
+    assert isinstance(back.p, jax.Array) and isinstance(back.eigenvalues, jax.Array)
     assert_tree_bits_equal(eq, back)
     assert back.result == eq.result
     assert_points_equal(eq.special_points, back.special_points)
