@@ -1,4 +1,4 @@
-"""Creep-force laws: the linear limit, saturation, smoothness at zero; flange contact; plot."""
+"""Creep-force laws: the linear limit, saturation, smoothness at zero; flange contact."""
 
 import functools
 
@@ -134,25 +134,3 @@ def test_flange_contact_dead_band_and_convergence():
         rc.FlangeContact(stiffness=k, clearance=gap, smoothing=0.0)
     with pytest.raises(ValueError, match="clearance"):
         rc.FlangeContact(stiffness=k, clearance=-1.0, smoothing=1e-4)
-
-
-def test_plot_contact_geometry_draws_the_fan_of_contacts():
-    matplotlib = pytest.importorskip("matplotlib")
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    u = np.linspace(-0.06, 0.06, 121)
-    wheel = rc.Profile.from_points(u, 0.05 * u, kind="wheel")
-    v = np.linspace(-0.0009, 0.0009, 181)
-    rail = rc.Profile.from_points(v, np.sqrt(1e-6 - v**2) - 1e-3, kind="rail", step=2e-5,
-                                  gauge_y=-0.0355)
-    table = rc.contact_geometry(wheel, rail, y=np.linspace(-0.008, 0.008, 161), smoothing=0.0)
-    fig, axes = plt.subplots(1, 2)
-    out = rc.plot_contact_geometry(axes, table, num_lines=11)
-    assert len(out) == 2
-    # Two profiles plus one line per sampled shift; delta_r drawn raw and smoothed.
-    assert len(axes[0].get_lines()) == 2 + 11
-    assert len(axes[1].get_lines()) == 1
-    plt.close(fig)
-    with pytest.raises(ValueError, match="side"):
-        rc.plot_contact_geometry(axes[0], table, side="middle")

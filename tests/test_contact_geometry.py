@@ -232,3 +232,20 @@ def test_conical_profile_geometry_interface():
     y = np.linspace(-0.01, 0.01, 201)
     tan_ge = rc.equivalent_conicity(y, np.asarray(cone(jnp.asarray(y)).delta_r), 0.005)
     assert float(tan_ge) == pytest.approx(0.2, rel=1e-10)
+
+
+def test_plot_contact_geometry_draws_the_fan_of_contacts():
+    matplotlib = pytest.importorskip("matplotlib")
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    table = rc.contact_geometry(_cone(LAM), _rail_arc(), y=Y_SMALL, smoothing=0.0)
+    fig, axes = plt.subplots(1, 2)
+    out = rc.plot_contact_geometry(axes, table, num_lines=11)
+    assert len(out) == 2
+    # Two profiles plus one line per sampled shift; delta_r drawn raw and smoothed.
+    assert len(axes[0].get_lines()) == 2 + 11
+    assert len(axes[1].get_lines()) == 1
+    plt.close(fig)
+    with pytest.raises(ValueError, match="side"):
+        rc.plot_contact_geometry(axes[0], table, side="middle")

@@ -18,24 +18,31 @@ sign convention on both sides.
 
 Profiles:
 
-- `Profile.from_points(y, z, *, kind="wheel"|"rail")` -> `Profile` (C2 cubic spline z(y)).
+- `Profile.from_points(y, z, *, kind="wheel"|"rail", step=1e-4, gauge_y=None)` -> `Profile`
+  (C2 natural cubic spline z(y), resampled on a uniform grid). Rejects non-finite,
+  non-monotone or millimetre input with a `ValueError`.
 - `s1002()` -> `Profile` (EN 13715 S1002 wheel); `uic60(inclination=1/40)` -> `Profile`.
-- `profile(u)` -> z, `profile.slope(u)`, `profile.curvature(u)`.
+- `profile(u)` -> z, `profile.slope(u)`, `profile.curvature(u)`, `profile.points()`.
 
 Contact geometry (`AbstractContactGeometry`, all with `__call__(y) -> ContactState`):
 
 - `contact_geometry(wheel, rail, *, gauge=1.435, flange_back=1.360, r0=0.46, y=None,
-  smoothing=2e-4, normal_load=..., young=..., poisson_ratio=...)` -> `ContactTable`.
-  `wheel`, `rail`, `r0` may each be a pair `(left, right)`.
-- `ConicalProfile(conicity, r0, half_gauge=0.75, ...)`: analytic, same interface.
+  tape_offset=0.070, smoothing=1e-4, normal_load=8e4, young=2.1e11, poisson_ratio=0.28)`
+  -> `ContactTable`. `wheel`, `rail`, `r0` may each be a pair `(left, right)`. Default `y`:
+  +-12 mm at 0.01 mm. Rigid contact, jumps smoothed by a Gaussian of width `smoothing` (m).
+- `ContactTable`: `table(y)` (smoothed, C2, jit/vmap/grad-able; only the spline is a traced
+  leaf), `table.rigid()` (raw rigid values at `table.y`), `table.normal_load` (float, N).
+- `ConicalProfile(conicity, r0=0.46, contact_half_distance=0.75, *, rail_radius=0.3,
+  normal_load=8e4, young=2.1e11, poisson_ratio=0.28)`: analytic, same interface.
 - `ContactState` fields: `left`, `right` (each a `ContactPoint`), `delta_r`, `roll`, `z`
-  (vertical displacement of the wheelset, m).
-- `ContactPoint` fields: `r` (rolling radius, m), `angle` (contact angle, rad),
-  `y_wheel`, `y_rail` (contact point in the wheel / rail profile coordinate, m),
-  `curvature_wheel`, `curvature_rail` (lateral profile curvatures, 1/m),
+  (height of the wheelset's rail-level reference point, m).
+- `ContactPoint` fields: `r` (rolling radius, m), `angle` (contact angle in the track frame,
+  rad), `y_wheel`, `y_rail` (contact point in the wheel / rail profile coordinate, m),
+  `curvature_wheel`, `curvature_rail` (lateral profile curvatures, 1/m, convex > 0),
   `a`, `b` (Hertz semi-axes, rolling / lateral direction, m, at `table.normal_load`;
   scale with `(N / normal_load) ** (1/3)`), `c11`, `c22`, `c23`, `c33` (Kalker).
-- `hertz_coefficients(theta) -> (m, n)`, `hertz_semi_axes(...)`.
+- `hertz_coefficients(theta) -> (m, n)`,
+  `hertz_semi_axes(curvature_x, curvature_y, normal_load, young, poisson_ratio) -> (a, b)`.
 
 Equivalent conicity (EN 15302):
 
@@ -49,13 +56,14 @@ Creep forces (`AbstractCreepLaw`: `LinearKalker`, `VermeulenJohnson`, `ShenHedri
 - `law(creep_x, creep_y, spin, normal_load, a, b, shear_modulus, poisson_ratio, friction)`
   -> `CreepForce(fx, fy, mz)`: forces on the WHEEL from the rail, Kalker's sign convention
   (`fx = -G a b C11 creep_x` in the linear limit); creepages are (wheel - rail velocity) /
-  rolling speed, spin in 1/m.
+  rolling speed, spin in 1/m. Smooth at zero creepage with Kalker's Jacobian there.
 - `kalker_coefficients(a_over_b, poisson_ratio) -> (c11, c22, c23, c33)`.
 
 Flange contact: `FlangeContact(stiffness, clearance, smoothing)(y) -> lateral force` (N,
 restoring, smoothed dead band).
 
-Plot: `plot_contact_geometry(ax, table, ...)` (matplotlib imported lazily).
+Plot: `plot_contact_geometry(ax, table, *, side="left", num_lines=41)` (matplotlib imported
+lazily; `ax` one Axes or a pair).
 """
 
 from ._creep import (

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 
 # Both AGM recursions converge quadratically; 12 steps reach machine precision for b/a >= 1e-6.
 _AGM_STEPS = 12
-_BISECTION_STEPS = 60
+_NEWTON_STEPS = 6
 
 
 def elliptic_ke(g):
@@ -37,46 +37,47 @@ def elliptic_ke(g):
     return k, k * (1.0 - total)
 
 
-def _curvature_ratio(g):
-    """B/A of the Hertz problem with semi-axis ratio g = b/a <= 1 (Johnson eq. 4.39)."""
-    k, e = elliptic_ke(g)
-    return (e / (g * g) - k) / (k - e)
+def _log_ratio_and_slope(g):
+    """log(B/A) of the Hertz ellipse with g = b/a < 1 (Johnson eq. 4.39) and d/dg of it.
 
-
-def _ratio_for(g):
-    # Near g = 1 both numerator and denominator vanish like e^2; use the series limit there.
-    g_safe = jnp.where(g > 1.0 - 1e-6, 0.5, g)
-    exact = _curvature_ratio(g_safe)
-    return jnp.where(g > 1.0 - 1e-6, 1.0 + 1.5 * (1.0 - g), exact)
+    `B/A = (E/g^2 - K) / (K - E)` with K, E of modulus e = sqrt(1 - g^2); the derivative uses
+    dK/de = E/(e g^2) - K/e and dE/de = (E - K)/e (Abramowitz & Stegun 17.3.43-44).
+    """
+    k, e_int = elliptic_ke(g)
+    ecc = jnp.sqrt(1.0 - g * g)
+    de_dg = -g / ecc
+    dk = (e_int / (ecc * g * g) - k / ecc) * de_dg
+    de = (e_int - k) / ecc * de_dg
+    num = e_int / (g * g) - k
+    den = k - e_int
+    dnum = de / (g * g) - 2.0 * e_int / g**3 - dk
+    return jnp.log(num / den), dnum / num - (dk - de) / den
 
 
 def axis_ratio(theta):
     """Semi-axis ratio g = b/a <= 1 of the Hertz ellipse for the auxiliary angle `theta` (rad).
 
-    `cos(theta) = |B - A| / (A + B)`; the value is found by bisection on log(g) and given the
-    exact derivative by one implicit-function correction, so it is differentiable in `theta`.
+    `cos(theta) = |B - A| / (A + B)`. Solved for log(g) by Newton's method from the classical
+    estimate `g = (A/B)^(2/3)`; six steps reach machine precision for B/A up to 1e4 (theta
+    down to 1 deg). Near theta = 90 deg (B/A < 1 + 1e-5) the series `g = 1 - (B/A - 1) / 1.5`
+    is used. Differentiable: the derivative comes from the implicit function theorem.
     """
     theta = jnp.asarray(theta, dtype=float)
-    target = jnp.log((1.0 + jnp.cos(theta)) / (1.0 - jnp.cos(theta)))
-
-    def f(log_g):
-        return jnp.log(_ratio_for(jnp.exp(log_g)))
-
-    lo = jnp.full_like(theta, jnp.log(1e-6))
-    hi = jnp.zeros_like(theta)
+    cos_t = jnp.cos(theta)
+    ratio = (1.0 + cos_t) / (1.0 - cos_t)
+    near_one = ratio < 1.0 + 1e-5
+    target = jnp.log(jnp.where(near_one, 2.0, ratio))
+    t = -2.0 / 3.0 * target
     t_stop = jax.lax.stop_gradient(target)
-
-    def bisect(_, bounds):
-        lo, hi = bounds
-        mid = 0.5 * (lo + hi)
-        # f is decreasing in log g: f(mid) > target means the root lies above mid.
-        above = f(mid) > t_stop
-        return jnp.where(above, mid, lo), jnp.where(above, hi, mid)
-
-    lo, hi = jax.lax.fori_loop(0, _BISECTION_STEPS, bisect, (lo, hi))
-    root = jax.lax.stop_gradient(0.5 * (lo + hi))
-    slope = jax.grad(lambda x: jnp.sum(f(x)))(root)
-    return jnp.exp(root - (f(root) - target) / slope)
+    for _ in range(_NEWTON_STEPS):
+        f, df_dg = _log_ratio_and_slope(jnp.exp(t))
+        t = jnp.minimum(t - (f - t_stop) / (df_dg * jnp.exp(t)), -1e-6)
+    # Implicit-function derivative: one more Newton step from the (constant) converged root
+    # carries the exact d(log g)/d(theta) without differentiating through the iterations.
+    t = jax.lax.stop_gradient(t)
+    f, df_dg = _log_ratio_and_slope(jnp.exp(t))
+    t = t - (f - target) / (df_dg * jnp.exp(t))
+    return jnp.where(near_one, 1.0 - (ratio - 1.0) / 1.5, jnp.exp(t))
 
 
 @jax.jit
