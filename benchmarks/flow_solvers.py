@@ -14,6 +14,11 @@ t in [0, 20] at rtol = 1e-8, atol = 1e-10:
 
 Run: `python benchmarks/flow_solvers.py [--quick]`; writes benchmarks/results/flow_solvers.json.
 Set EQX_ON_ERROR=nan before running when comparing with other codes (no host callbacks).
+
+`python benchmarks/flow_solvers.py --warm-start` instead measures how fast a *second* process
+gets a `find_cycle` result: each setup (no cache; persistent cache with EQX_ON_ERROR=raise;
+with EQX_ON_ERROR=nan; jax.export of the Newton kernel + cache + nan) runs the same child
+script twice in fresh processes with a fresh cache directory. Needs `flatbuffers` for export.
 """
 
 import argparse
@@ -117,10 +122,99 @@ def measure(name, solver, problem, f, y0, params, repeat):
     return row
 
 
+_CHILD = r"""
+import os, sys, time
+T0 = time.perf_counter()
+mode, cache = sys.argv[1], sys.argv[2]
+import jax
+jax.config.update("jax_enable_x64", True)
+if mode != "nocache":
+    jax.config.update("jax_compilation_cache_dir", cache)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+import jax.numpy as jnp
+import optimistix as optx
+import railjax as rj
+from railjax.periodic._cycle import _residual_and_jacobian
+
+def field(t, y, p):
+    x, v = y[0], y[1]
+    r2 = x * x + v * v
+    g = p["mu"] + 2.0 * r2 - r2 * r2
+    w = 1.0 + 0.1 * r2
+    return jnp.stack([g * x - w * v, g * v + w * x])
+
+params = {"mu": jnp.asarray(-0.5)}
+T1 = time.perf_counter()
+if mode == "export":
+    flow, sec = rj.Flow(), rj.PoincareSection()
+
+    def shoot(u0, params, t_lo, t_hi):
+        fn = _residual_and_jacobian(flow, field, sec)
+        inf = jnp.full(u0.shape[:1], jnp.inf)
+        opts = {"lower": (-inf).at[-1].set(t_lo), "upper": inf.at[-1].set(t_hi)}
+        sol = optx.root_find(fn, optx.Newton(rtol=1e-9, atol=1e-9), u0, params,
+                             has_aux=True, options=opts, max_steps=30, throw=False)
+        return sol.value, sol.result._value, sol.aux
+
+    args = (jnp.array([0.0, -1.3, 5.4]), params, jnp.asarray(1.0), jnp.asarray(50.0))
+    blob = os.path.join(cache, "shoot.bin")
+    if os.path.exists(blob):
+        exp = jax.export.deserialize(bytearray(open(blob, "rb").read()))
+    else:
+        exp = jax.export.export(jax.jit(shoot))(*args)
+        open(blob, "wb").write(exp.serialize())
+    period = float(jax.block_until_ready(exp.call(*args))[0][-1])
+else:
+    c = rj.find_cycle(field, jnp.array([0.0, -1.3]), params, period_guess=5.4)
+    period = float(c.period)
+T2 = time.perf_counter()
+print(f"{T1 - T0:.3f} {T2 - T1:.3f} {period:.12f}")
+"""
+
+
+def warm_start():
+    import subprocess
+    import sys
+    import tempfile
+
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        child = os.path.join(tmp, "child.py")
+        with open(child, "w") as fh:
+            fh.write(_CHILD)
+        setups = [("nocache", "raise"), ("cache", "raise"), ("cache", "nan"), ("export", "nan")]
+        for mode, on_error in setups:
+            cache = tempfile.mkdtemp(dir=tmp)
+            env = {**os.environ, "EQX_ON_ERROR": on_error, "JAX_PLATFORMS": "cpu"}
+            for run in (1, 2):
+                t0 = time.perf_counter()
+                out = subprocess.run([sys.executable, child, mode, cache], env=env,
+                                     capture_output=True, text=True)
+                wall = time.perf_counter() - t0
+                if out.returncode != 0:
+                    print(f"{mode}/{on_error} run {run} failed:", out.stderr[-400:])
+                    break
+                imports, work, period = out.stdout.split()[-3:]
+                rows.append({"mode": mode, "EQX_ON_ERROR": on_error, "run": run, "wall_s": wall,
+                             "imports_s": float(imports), "work_s": float(work),
+                             "period": float(period)})
+                print(f"{mode:8s} EQX_ON_ERROR={on_error:5s} process {run}: wall {wall:6.2f} s "
+                      f"(imports {float(imports):5.2f} s, work {float(work):6.2f} s), "
+                      f"{len(os.listdir(cache))} cache files")
+    RESULTS.mkdir(exist_ok=True)
+    meta = {"cpu": platform.processor(), "load_avg": os.getloadavg(), "rows": rows}
+    (RESULTS / "warm_start.json").write_text(json.dumps(meta, indent=1))
+
+
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--quick", action="store_true", help="3 solvers, fewer repeats")
+    parser.add_argument("--warm-start", action="store_true", help="second-process start times")
     args = parser.parse_args()
+    if args.warm_start:
+        warm_start()
+        return
     repeat = 3 if args.quick else 7
     params = {"mu": jnp.asarray(-0.5)}
     rows = []

@@ -90,8 +90,8 @@ def _residual_and_jacobian(flow, f, section):
 
     `jax.jacfwd` through the solve integrates the state and its `n + 1` tangents in one
     (vmapped) loop. The custom JVP makes Newton's `jax.linearize` use that Jacobian rather than
-    differentiating the solve a second time, so the compiled Newton loop holds one ODE solve,
-    not three (primal, linearisation, final Jacobian), which cuts compile time about 3x. The
+    differentiating the solve a second time, so the compiled Newton program holds one ODE
+    solve, not three (linearisation, final residual, final Jacobian). The
     Jacobian also comes back as `aux`: at the root it gives the monodromy matrix for free.
     Tangents in `params` are dropped (this is only used to solve in `u`).
     """
@@ -129,7 +129,7 @@ def _shoot(flow, f, section, u0, params, solver, max_steps, t_lo, t_hi):
         fn, solver, u0, params, has_aux=True, options=options, max_steps=max_steps, throw=False
     )
     # `aux` and `state.f` are the Jacobian and residual at the last linearisation point, one
-    # (converged, ~1e-12) Newton step before `sol.value`.
+    # Newton step before `sol.value`; the Cauchy test bounds that step by atol + rtol |u|.
     return sol.value, sol.result, sol.stats["num_steps"], sol.state.f, sol.aux
 
 
