@@ -116,9 +116,13 @@ def _hermite_root(ys, vs, i, dx):
         h01, h11 = -2 * t**3 + 3 * t**2, t**3 - t**2
         return h00 * y0 + h10 * v0 + h01 * y1 + h11 * v1
 
+    def dp(t):
+        return ((6 * t**2 - 6 * t) * (y0 - y1) + (3 * t**2 - 4 * t + 1) * v0
+                + (3 * t**2 - 2 * t) * v1)
+
     t = jnp.clip(y0 / (y0 - y1), 0.0, 1.0)
     for _ in range(4):
-        t = jnp.clip(t - p(t) / jax.grad(p)(t), 0.0, 1.0)
+        t = jnp.clip(t - p(t) / dp(t), 0.0, 1.0)
     return (i + t) * dx
 
 
@@ -179,7 +183,7 @@ def _conicity(y0, h, values, amp, method, r0, e):
         guess = LinearRegression()(spline, a, r0, e, None)
         return method(spline, a, r0, e, guess)
 
-    return jax.lax.map(one, flat).reshape(amp.shape)
+    return jax.vmap(one)(flat).reshape(amp.shape)
 
 
 def table_conicity(table, amplitude, method: AbstractConicityMethod | None = None):

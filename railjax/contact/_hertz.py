@@ -67,8 +67,8 @@ def axis_ratio(theta):
     ratio = (1.0 + cos_t) / (1.0 - cos_t)
     near_one = ratio < 1.0 + 1e-5
     target = jnp.log(jnp.where(near_one, 2.0, ratio))
-    t = -2.0 / 3.0 * target
     t_stop = jax.lax.stop_gradient(target)
+    t = -2.0 / 3.0 * t_stop
     for _ in range(_NEWTON_STEPS):
         f, df_dg = _log_ratio_and_slope(jnp.exp(t))
         t = jnp.minimum(t - (f - t_stop) / (df_dg * jnp.exp(t)), -1e-6)

@@ -101,8 +101,12 @@ class UniformSpline(eqx.Module):
     def x_max(self):
         return self.x0 + self.h * (self.coef.shape[0])
 
+    @eqx.filter_jit
     def __call__(self, x, derivative: int = 0):
-        """Value (or `derivative`-th derivative, 0, 1 or 2) at `x` (any shape)."""
+        """Value (or `derivative`-th derivative, 0, 1 or 2) at `x` (any shape).
+
+        Jitted (one compile per shape when called eagerly; inlined under an outer `jit`).
+        """
         x = jnp.asarray(x, dtype=float)
         n_int = self.coef.shape[0]
         s = jnp.clip((x - self.x0) / self.h, 0.0, float(n_int))
