@@ -158,7 +158,8 @@ def test_real_profiles_no_penetration(real_table, index):
     """Brute force in numpy: the posed wheels touch (gap 0) and nowhere penetrate the rails."""
     rigid = real_table.rigid()
     y, phi, zc = float(real_table.y[index]), float(rigid.roll[index]), float(rigid.z[index])
-    for sign, side, point in ((1, real_table.left, rigid.left), (-1, real_table.right, rigid.right)):
+    sides = ((1, real_table.left, rigid.left), (-1, real_table.right, rigid.right))
+    for sign, side, point in sides:
         u = np.linspace(float(side.wheel.y_min), float(side.wheel.y_max), 20001)
         ps = sign * phi
         x, w = float(side.tape) + u, np.asarray(side.wheel(jnp.asarray(u))) + float(side.dz)

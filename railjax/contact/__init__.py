@@ -66,31 +66,28 @@ Plot: `plot_contact_geometry(ax, table, *, side="left", num_lines=41)` (matplotl
 lazily; `ax` one Axes or a pair).
 """
 
-from ._creep import (
-    AbstractCreepLaw as AbstractCreepLaw,
-    CreepForce as CreepForce,
-    LinearKalker as LinearKalker,
-    Polach as Polach,
-    ShenHedrickElkins as ShenHedrickElkins,
-    VermeulenJohnson as VermeulenJohnson,
-)
+from ._conicity import AbstractConicityMethod as AbstractConicityMethod
+from ._conicity import KinematicIntegration as KinematicIntegration
+from ._conicity import LinearRegression as LinearRegression
+from ._conicity import equivalent_conicity as equivalent_conicity
+from ._conicity import table_conicity as table_conicity
+from ._creep import AbstractCreepLaw as AbstractCreepLaw
+from ._creep import CreepForce as CreepForce
+from ._creep import LinearKalker as LinearKalker
+from ._creep import Polach as Polach
+from ._creep import ShenHedrickElkins as ShenHedrickElkins
+from ._creep import VermeulenJohnson as VermeulenJohnson
 from ._flange import FlangeContact as FlangeContact
-from ._geometry import ContactTable as ContactTable, contact_geometry as contact_geometry
-from ._hertz import hertz_coefficients as hertz_coefficients, hertz_semi_axes as hertz_semi_axes
+from ._geometry import ContactTable as ContactTable
+from ._geometry import contact_geometry as contact_geometry
+from ._hertz import hertz_coefficients as hertz_coefficients
+from ._hertz import hertz_semi_axes as hertz_semi_axes
 from ._kalker import kalker_coefficients as kalker_coefficients
-from ._profile import Profile as Profile
-from ._standard_profiles import s1002 as s1002, uic60 as uic60
-from ._state import (
-    AbstractContactGeometry as AbstractContactGeometry,
-    ConicalProfile as ConicalProfile,
-    ContactPoint as ContactPoint,
-    ContactState as ContactState,
-)
-from ._conicity import (
-    AbstractConicityMethod as AbstractConicityMethod,
-    KinematicIntegration as KinematicIntegration,
-    LinearRegression as LinearRegression,
-    equivalent_conicity as equivalent_conicity,
-    table_conicity as table_conicity,
-)
 from ._plot import plot_contact_geometry as plot_contact_geometry
+from ._profile import Profile as Profile
+from ._standard_profiles import s1002 as s1002
+from ._standard_profiles import uic60 as uic60
+from ._state import AbstractContactGeometry as AbstractContactGeometry
+from ._state import ConicalProfile as ConicalProfile
+from ._state import ContactPoint as ContactPoint
+from ._state import ContactState as ContactState

@@ -21,7 +21,6 @@ wheel and rail profiles shift against each other by exactly y (seed Fig. 2: "y i
 shift between wheel and rail"); the axle centre moves by `y - r0 sin(roll)`.
 """
 
-from typing import NamedTuple
 
 import equinox as eqx
 import jax
@@ -34,7 +33,11 @@ from ._kalker import kalker_coefficients
 from ._profile import Profile
 from ._spline import UniformSpline, gaussian_smooth
 from ._state import (
-    NORMAL_LOAD_REF, POISSON_STEEL, YOUNG_STEEL, AbstractContactGeometry, ContactPoint,
+    NORMAL_LOAD_REF,
+    POISSON_STEEL,
+    YOUNG_STEEL,
+    AbstractContactGeometry,
+    ContactPoint,
     ContactState,
 )
 
@@ -337,7 +340,8 @@ def _check_contact(raw, knots, sizes, left, right, y):
         at_end = (knots[:, j] <= 0) | (knots[:, j] >= n_w - 1)
         v = raw[:, j * _NUM_SIDE + 3]
         step = float(side.rail.spline.h)
-        at_end |= (v <= float(side.rail.y_min) + 2 * step) | (v >= float(side.rail.y_max) - 2 * step)
+        at_end |= ((v <= float(side.rail.y_min) + 2 * step)
+                   | (v >= float(side.rail.y_max) - 2 * step))
         if np.any(at_end):
             bad = y[np.nonzero(at_end)[0][0]]
             raise ValueError(f"profile does not meet the rail: at y = {bad:.6g} m the {name} "

@@ -1,9 +1,9 @@
 """Wheel and rail cross-section profiles as C2 splines z(y) on a uniform grid."""
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import equinox as eqx
 
 from ._spline import Spline, UniformSpline
 

@@ -1,4 +1,4 @@
-"""C2 cubic splines in pure JAX: the one interpolant behind profiles, contact tables and Kalker's table.
+"""C2 cubic splines in pure JAX: the interpolant behind profiles, contact tables, Kalker's table.
 
 Natural cubic splines (zero second derivative at both ends), fitted by one tridiagonal solve, so
 fitting and evaluation are both differentiable. Two knot layouts share the same coefficient
@@ -9,14 +9,14 @@ general strictly increasing grid (evaluation by `searchsorted`, used for small t
 import functools
 
 import equinox as eqx
-import numpy as np
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax.lax.linalg import tridiagonal_solve
 from jaxtyping import Array, Float
 
 
-def _natural_second_derivatives(h: Float[Array, " n-1"], values: Float[Array, "n *k"]):
+def _natural_second_derivatives(h: Float[Array, " m"], values: Float[Array, "n ..."]):
     """Second derivatives M of the natural cubic spline through `values` at knots with gaps `h`."""
     n = values.shape[0]
     flat = values.reshape(n, -1)
