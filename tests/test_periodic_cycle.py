@@ -168,8 +168,11 @@ def test_cycle_problem_residual_and_observe():
 
     @eqx.filter_jit
     def at(problem, u, p):
-        res = problem.residual(u, p)
-        jac = jax.jacfwd(problem.residual)(u, p)
+        def residual(v):
+            r = problem.residual(v, p)
+            return r, r
+
+        jac, res = jax.jacfwd(residual, has_aux=True)(u)
         return res, jac, problem.observe(u, p, jac)
 
     res, jac, obs = at(problem, u, jnp.asarray(mu))

@@ -38,7 +38,7 @@ def test_flow_and_trajectory_match_expm(solver):
 
 
 def test_flow_derivative_in_end_time_is_vector_field():
-    flow = rj.Flow(rtol=1e-10, atol=1e-12)
+    flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
     params = subcritical_params(-0.5)
     y0 = jnp.array([0.0, -1.2])
     d, y1 = jax.jit(

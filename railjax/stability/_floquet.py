@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 
 from .._custom_types import Array, Bool, Complex, Float, Params, VectorField
+from .._misc import check_float64
 
 
 def monodromy(
@@ -40,6 +41,7 @@ def monodromy(
         Inside a shooting Newton solve the Jacobian of `phi(T, s) - s` is already `M - I`;
         `CycleProblem.observe` and `find_cycle` reuse it instead of calling this.
     """
+    check_float64("monodromy")
     return jax.jacfwd(lambda y: flow.flow(f, y, params, period))(s)
 
 
