@@ -13,6 +13,7 @@ import pathlib
 import sys
 import threading
 import time
+import warnings
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 _PROG = "railjax"
@@ -342,17 +343,16 @@ def _cmd_diagram(args) -> int:
         if not path.exists():
             raise UserError(f"no such file: {path}")
         try:
-            saved = io.load(path)
+            with warnings.catch_warnings():
+                # The plots need no model parameters, which come back as a flat dict.
+                warnings.simplefilter("ignore", UserWarning)
+                saved = io.load(path)
         except ValueError as e:
             raise UserError(str(e)) from None
         if not isinstance(saved, dict) or "critical_speeds" not in saved:
             raise UserError(f"{path} is not a results.npz written by `railjax critical-speed` "
                             "or `railjax diagram`")
-        import railjax as rj
-
         cs = saved["critical_speeds"]
-        model = rj.vehicles.load(saved["model"]) if saved["model"] in rj.vehicles.available() \
-            else None
         overrides = saved["overrides"]
         names = tuple(saved["state_names"])
         if not _have_matplotlib():
@@ -363,7 +363,6 @@ def _cmd_diagram(args) -> int:
         title = _title(saved["model"], overrides, cs)
         _plot_diagram_pair(out / "diagram.png", cs, names, args.speed_unit, title)
         files = ["diagram.png", *_extra_plots(out, cs, names, args.speed_unit, plotting)]
-        del model
     else:
         model, overrides, v_range, cs = _compute_critical(args, progress)
         out = _out_dir(args.out)

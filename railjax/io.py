@@ -246,7 +246,13 @@ class _Reader:
                     "does not know; upgrade railjax"
                 )
             fields = {k: self.decode(v) for k, v in node["fields"].items()}
-            return self.classes[name](**fields)
+            try:
+                return self.classes[name](**fields)
+            except TypeError as e:
+                raise ValueError(
+                    f"railjax.io.load: the saved {name} does not fit this version of railjax "
+                    f"({e}); it was probably written by another version"
+                ) from e
         raise ValueError(f"railjax.io.load: unknown entry type {kind!r} in the file")
 
     def function(self, node):

@@ -47,7 +47,10 @@ def _format_parameter(p: float, speed_unit: str, parameter_label: str | None) ->
 
 
 def _state_index(state, state_names, n: int) -> tuple[int, str]:
-    """Resolve `state` (index or name) to `(index, label)`."""
+    """Resolve `state` (index, name, or `"y[i]"`) to `(index, label)`."""
+    if isinstance(state, str) and state.startswith("y[") and state.endswith("]") and \
+            state[2:-1].isdigit() and (state_names is None or state not in state_names):
+        state = int(state[2:-1])
     if isinstance(state, str):
         if state_names is None:
             raise ValueError(

@@ -69,6 +69,7 @@ def test_user_mistakes_exit_2(capsys, tmp_path):
     _one_line_error(capsys, 2, ["conicity", str(bad), "uic60"], "numeric")
 
 
+@pytest.mark.slow  # loads every model, contact tables included
 def test_models(capsys):
     assert main(["models"]) == 0
     out = capsys.readouterr().out
@@ -165,3 +166,16 @@ def test_subprocess_smoke(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "railjax", "--version"], capture_output=True,
                           text=True, timeout=120)
     assert proc.returncode == 0 and proc.stdout.startswith("railjax ")
+
+
+def test_sweep_one_parameter(capsys, tmp_path):
+    out = tmp_path / "sweep"
+    assert main(["sweep", "rjx-w1", "--no-cycles", "--v-range", "20", "150", "--param",
+                 "k_psi=8e5:1.2e6:2", "--out", str(out), "--quiet"]) == 0
+    data = json.loads((out / "sweep.json").read_text())
+    assert {"axes", "v_lin_m_s", "v_nlin_m_s", "model", "overrides", "files"} <= set(data)
+    assert data["axes"] == {"k_psi": [8e5, 1.2e6]}
+    v = data["v_lin_m_s"]
+    assert len(v) == 2 and 20 < v[0] < v[1] < 150  # a stiffer yaw suspension hunts later
+    assert (out / "sweep.png").stat().st_size > 5000
+    assert "k_psi" in capsys.readouterr().out

@@ -58,8 +58,11 @@ def assert_tree_bits_equal(a, b):
     assert ta == tb
     assert len(la) == len(lb) > 0
     for x, y in zip(la, lb):
-        assert isinstance(y, (np.ndarray, jax.Array))
-        assert_bits_equal(x, y)
+        if isinstance(x, (np.ndarray, jax.Array)):
+            assert isinstance(y, (np.ndarray, jax.Array))
+            assert_bits_equal(x, y)
+        else:  # plain Python leaves (a Flow's tolerances)
+            assert type(x) is type(y) and x == y
 
 
 def assert_points_equal(a, b):

@@ -105,6 +105,7 @@ def test_sweep_heatmap(tmp_path):
     _render(fig, tmp_path, "heatmap")
 
 
+@pytest.mark.slow  # builds a contact table
 def test_contact_geometry_reexport(tmp_path):
     y = np.linspace(-0.008, 0.008, 161)
     table = rj.contact.contact_geometry(rj.contact.s1002(), rj.contact.uic60(), y=y,
