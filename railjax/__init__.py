@@ -2,6 +2,7 @@
 
 from . import contact as contact
 from . import mechanics as mechanics, vehicles as vehicles
+from . import io as io, plotting as plotting
 from ._misc import check_float64 as check_float64
 from ._results import RESULTS as RESULTS
 from .continuation import (
@@ -30,5 +31,16 @@ from .periodic._cycle_branch import (
 )
 
 from .vehicles import simulate as simulate
+
+from .tuning import (
+    CriticalSpeeds as CriticalSpeeds,
+    FoldGuess as FoldGuess,
+    HopfGuess as HopfGuess,
+    Problem as Problem,
+    critical_speeds as critical_speeds,
+    implicit_root as implicit_root,
+    linear_critical_speed as linear_critical_speed,
+    nonlinear_critical_speed as nonlinear_critical_speed,
+)
 
 __version__ = "0.1.0"

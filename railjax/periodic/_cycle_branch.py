@@ -63,6 +63,7 @@ class CycleSpecialPoint:
     multiplier: complex = complex("nan")
     converged: bool = True
     precision: float = float("nan")
+    null_vector: np.ndarray | None = None  # fold / branch point: from the extended system
 
 
 class CycleBranch(eqx.Module):
@@ -285,7 +286,8 @@ def _locate_one(problem, alg, raw, i, kind, newton, n, p_span, max_steps):
         nontriv = np.asarray(nontrivial_multipliers(jnp.asarray(mult)))
         crit = complex(nontriv[np.argmin(np.abs(nontriv - 1.0))]) if nontriv.size else np.nan
         return CycleSpecialPoint(kind, float(loc.p), u[:n], float(u[n]), i, crit,
-                                 bool(loc.converged), float(loc.precision))
+                                 bool(loc.converged), float(loc.precision),
+                                 np.asarray(loc.extra))
     test = _pd_test if kind == "period_doubling" else _ns_test
     out = _secant_locate(problem, raw, i, test, newton)
     if out is None:

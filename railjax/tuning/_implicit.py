@@ -16,7 +16,8 @@ from jax.custom_derivatives import SymbolicZero
 from jax.flatten_util import ravel_pytree
 
 
-def implicit_root(residual, z0, params, *, newton=None, max_steps: int = 40):
+def implicit_root(residual, z0, params, *, newton=None, max_steps: int = 40, params0=None,
+                  homotopy_steps: int = 0):
     """Solve `residual(z, params) = 0` from `z0`; differentiable in `params` by the IFT.
 
     **Arguments:**
@@ -27,12 +28,29 @@ def implicit_root(residual, z0, params, *, newton=None, max_steps: int = 40):
     - `params`: a PyTree; derivatives are taken with respect to its inexact-array leaves.
     - `newton`: an optimistix root finder (default `optx.Newton(rtol=1e-11, atol=1e-11)`).
     - `max_steps`: Newton iterations.
+    - `params0`, `homotopy_steps`: when `z0` solves the system at other parameters
+      `params0` (a stored critical point, say), walk from `params0` to `params` in
+      `homotopy_steps` equal steps, each Newton solve warm-started from the previous root
+      (natural-parameter continuation in the parameter vector). Extended systems such as
+      the fold of cycles have small Newton basins; this keeps the direct solve robust over a
+      sweep. Only the last solve carries derivatives.
 
     **Returns:** `(z, converged)`; `z` is NaN where Newton failed, so a failed point of a
     vmapped sweep is flagged, not silently wrong.
     """
     newton = optx.Newton(rtol=1e-11, atol=1e-11) if newton is None else newton
     dyn, static = eqx.partition(params, eqx.is_inexact_array)
+    if params0 is not None and homotopy_steps > 0:
+        dyn0, _ = eqx.partition(params0, eqx.is_inexact_array)
+        dyn_c = jax.lax.stop_gradient(dyn)
+
+        def walk(z, lam):
+            mid = jax.tree_util.tree_map(lambda a, b: a + lam * (b - a), dyn0, dyn_c)
+            z_new = _solve(residual, newton, max_steps, static, z, mid)
+            return z_new, None
+
+        lams = jnp.arange(1, homotopy_steps + 1, dtype=float) / (homotopy_steps + 1)
+        z0, _ = jax.lax.scan(walk, jax.lax.stop_gradient(z0), lams)
     z = _root(residual, newton, max_steps, static, z0, dyn)
     ok = jnp.all(jnp.isfinite(z))
     return z, ok

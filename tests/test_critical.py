@@ -1,0 +1,136 @@
+"""Critical speeds as differentiable functions: exact derivatives and finite differences."""
+
+import diffrax as dfx
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import railjax as rj
+
+
+def shifted_hopf(t, y, params):
+    """g = mu + shift + a r^2 - q r^4, theta' = 1 + b r^2.
+
+    Hopf at mu = -shift; fold of cycles where g = 0 = dg/d(r^2): r^2 = a / (2q),
+    mu = -shift - a^2 / (4q).
+    """
+    x, v = y[0], y[1]
+    r2 = x * x + v * v
+    g = params["mu"] + params["shift"] + params["a"] * r2 - params["q"] * r2 * r2
+    w = 1.0 + params["b"] * r2
+    return jnp.stack([g * x - w * v, g * v + w * x])
+
+
+PARAMS = {k: jnp.asarray(v) for k, v in
+          dict(mu=-1.5, shift=0.1, a=2.0, q=1.0, b=0.1).items()}
+
+
+@pytest.fixture(scope="module")
+def exact_cs():
+    problem = rj.Problem(shifted_hopf, PARAMS, lambda p: p["mu"], jnp.zeros(2))
+    flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
+    return problem, rj.critical_speeds(problem, v_range=(-1.5, 0.4), flow=flow)
+
+
+def test_critical_speeds_exact(exact_cs):
+    _, cs = exact_cs
+    assert abs(cs.v_lin - (-0.1)) < 1e-10
+    assert abs(cs.v_nlin - (-0.1 - 1.0)) < 1e-8
+    assert cs.hopf_type == "subcritical"
+    assert abs(cs.hopf_frequency - 1 / (2 * np.pi)) < 1e-10
+    assert abs(cs.fold_amplitude - 1.0) < 1e-6  # r at the fold = sqrt(a / 2q)
+
+
+def test_direct_solves_and_derivatives_exact(exact_cs):
+    problem, cs = exact_cs
+
+    def v_lin(p):
+        return rj.linear_critical_speed(problem, p, cs.hopf_guess)[0]
+
+    def v_nlin(p):
+        return rj.nonlinear_critical_speed(problem, p, cs.fold_guess)[0]
+
+    assert abs(float(v_lin(PARAMS)) + 0.1) < 1e-10
+    assert abs(float(v_nlin(PARAMS)) + 1.1) < 1e-9
+    exact_lin = {"mu": 0.0, "shift": -1.0, "a": 0.0, "q": 0.0, "b": 0.0}
+    exact_nlin = {"mu": 0.0, "shift": -1.0, "a": -1.0, "q": 1.0, "b": 0.0}  # -a/2q, a^2/4q^2
+    g_lin = jax.grad(v_lin)(PARAMS)
+    g_nlin = jax.grad(v_nlin)(PARAMS)
+    j_nlin = jax.jacfwd(v_nlin)(PARAMS)
+    for k in exact_nlin:
+        assert abs(float(g_lin[k]) - exact_lin[k]) < 1e-6, k
+        assert abs(float(g_nlin[k]) - exact_nlin[k]) < 1e-6, k
+        assert abs(float(j_nlin[k]) - exact_nlin[k]) < 1e-6, k
+
+
+def test_vmap_of_direct_solve_equals_loop(exact_cs):
+    problem, cs = exact_cs
+    a_values = jnp.linspace(1.8, 2.1, 4)
+
+    def v_nlin(a):
+        return rj.nonlinear_critical_speed(problem, {**PARAMS, "a": a}, cs.fold_guess)[0]
+
+    batch = jax.vmap(v_nlin)(a_values)
+    loop = np.array([float(v_nlin(a)) for a in a_values])
+    np.testing.assert_allclose(batch, loop, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(batch, -0.1 - np.asarray(a_values) ** 2 / 4, atol=1e-8)
+
+
+@pytest.fixture(scope="module")
+def wheelset():
+    model = rj.vehicles.load("rjx-w1")
+    cs = rj.critical_speeds(model, v_range=(20.0, 200.0), max_steps_cycles=60)
+    return model, cs
+
+
+def test_wheelset_critical_speeds(wheelset):
+    model, cs = wheelset
+    assert 60 < cs.v_lin < 100 and cs.v_nlin <= cs.v_lin
+    # The direct solves reproduce the continuation's numbers.
+    v, _, ok = rj.linear_critical_speed(model, model.params, cs.hopf_guess)
+    assert bool(ok) and abs(float(v) - cs.v_lin) < 1e-8
+    v, _, ok = rj.nonlinear_critical_speed(model, model.params, cs.fold_guess)
+    assert bool(ok) and abs(float(v) - cs.v_nlin) < 1e-6
+
+
+def _fd(fn, params, where, rel=1e-4):
+    x = float(where(params))
+    h = rel * abs(x)
+    up = fn(eqx.tree_at(where, params, jnp.asarray(x + h)))
+    dn = fn(eqx.tree_at(where, params, jnp.asarray(x - h)))
+    return (float(up) - float(dn)) / (2 * h)
+
+
+def test_wheelset_gradients_match_finite_differences(wheelset):
+    model, cs = wheelset
+    leaves = {
+        path: leaf for path, leaf in jax.tree_util.tree_leaves_with_path(model.params)
+    }
+    names = [jax.tree_util.keystr(p) for p in leaves]
+    k_psi = next(n for n in names if n.endswith("k_psi"))
+    mu_n = next(n for n in names if n.endswith("mu_n"))
+
+    def lens_for(name):
+        path = next(p for p in leaves if jax.tree_util.keystr(p) == name)
+
+        def lens(tree):
+            node = tree
+            for key in path:
+                node = getattr(node, key.name) if hasattr(key, "name") else node[key.key]
+            return node
+
+        return lens
+
+    def v_lin(p):
+        return rj.linear_critical_speed(model, p, cs.hopf_guess)[0]
+
+    def v_nlin(p):
+        return rj.nonlinear_critical_speed(model, p, cs.fold_guess)[0]
+
+    for fn, name in ((v_lin, k_psi), (v_nlin, mu_n)):
+        lens = lens_for(name)
+        grad = jax.grad(lambda x: fn(eqx.tree_at(lens, model.params, x)))(lens(model.params))
+        fd = _fd(fn, model.params, lens)
+        assert abs(float(grad) - fd) < 1e-4 * abs(fd), (name, float(grad), fd)
