@@ -43,4 +43,6 @@ from .tuning import (
     nonlinear_critical_speed as nonlinear_critical_speed,
 )
 
+from .sweeps import SweepResult as SweepResult, sweep as sweep
+
 __version__ = "0.1.0"

@@ -1,0 +1,3 @@
+"""Parameter sweeps: vmap, chunking, sharding, checkpoints."""
+
+from ._sweep import SweepResult as SweepResult, sweep as sweep
