@@ -12,6 +12,10 @@ import railjax as rj
 import railjax.vehicles as rv
 
 
+# Explicit and cheap to compile; the bogie is not stiff at these tolerances.
+_TSIT5 = rj.periodic.Flow(dfx.Tsit5(), rtol=1e-7, atol=1e-10)
+
+
 def _lead(model, speed):
     p = eqx.tree_at(model.speed, model.params, jnp.asarray(speed, dtype=float))
     jac = jax.jacfwd(model.vector_field, argnums=1)(0.0, model.y0(), p)
@@ -35,7 +39,7 @@ def test_energy_decays_with_damping():
     model = rv.load("bogie", f11=0.0, f22=0.0)
     v = model.params.vehicle
     y0 = model.layout.vector(y_ws1=0.005, y_bf=2e-3)
-    sim = rv.simulate(model, y0, (0.0, 1.0), dt_save=0.01)
+    sim = rv.simulate(model, y0, (0.0, 1.0), flow=_TSIT5, dt_save=0.01)
     e = np.asarray(jax.vmap(v.energy)(sim.ys))
     assert np.all(np.diff(e) <= 1e-9 * e[0]) and e[-1] < 0.7 * e[0]
 
@@ -54,9 +58,9 @@ def test_linear_critical_speed():
 def test_hunting_and_decay():
     model = rv.load("bogie")
     y0 = model.layout.vector(y_ws1=5e-3)
-    slow = rv.simulate(model.with_speed(40.0), y0, (0.0, 5.0), dt_save=0.01)
+    slow = rv.simulate(model.with_speed(40.0), y0, (0.0, 5.0), flow=_TSIT5, dt_save=0.01)
     assert np.max(np.abs(np.asarray(slow["y_ws1"])[-50:])) < 1e-4
-    fast = rv.simulate(model.with_speed(65.0), y0, (0.0, 4.0), dt_save=0.005)
+    fast = rv.simulate(model.with_speed(65.0), y0, (0.0, 4.0), flow=_TSIT5, dt_save=0.005)
     amp = np.max(np.abs(np.asarray(fast["y_ws1"])[-200:]))
     # Hunting limit cycle, bounded by the flange (clearance 9.1 mm, stiff beyond).
     assert 7e-3 < amp < 1.3e-2

@@ -16,8 +16,11 @@ MODELS = rv.available()
 
 
 def _same(a, b):
-    assert jax.tree.structure(a) == jax.tree.structure(b)
-    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
+    # Leaves only: contact tables keep their profiles as static metadata (numpy arrays),
+    # which tree-structure equality would compare by identity.
+    la, lb = jax.tree.leaves(a), jax.tree.leaves(b)
+    assert len(la) == len(lb)
+    for x, y in zip(la, lb):
         if eqx.is_array(x):
             assert x.dtype == y.dtype
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))

@@ -1,10 +1,12 @@
 """Track irregularities from the ERRI B176 spectra: scaling, reproducibility, excitation."""
 
+import diffrax as dfx
 import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy.integrate
 
+import railjax as rj
 import railjax.vehicles as rv
 
 
@@ -52,13 +54,14 @@ def test_track_is_reproducible_and_seeded():
 def test_irregular_track_excites_wheelset():
     model = rv.load("rjx-w1", speed=30.0)
     track = rv.irregular_track(jax.random.PRNGKey(0), level="high")
-    sim = rv.simulate(model, t_span=(0.0, 3.0), track=track, dt_save=0.01)
-    ideal = rv.simulate(model, t_span=(0.0, 3.0), dt_save=0.01)
+    flow = rj.periodic.Flow(dfx.Tsit5(), rtol=1e-7, atol=1e-10)
+    sim = rv.simulate(model, t_span=(0.0, 3.0), track=track, flow=flow, dt_save=0.01)
+    ideal = rv.simulate(model, t_span=(0.0, 3.0), flow=flow, dt_save=0.01)
     assert np.max(np.abs(np.asarray(ideal["y_ws"]))) == 0.0
     y = np.asarray(sim["y_ws"])
     # Below the critical speed the wheelset follows the alignment (same order as it).
     y_t, _ = track.lateral(30.0 * sim.ts)
     assert 0.2 < np.std(y[100:]) / np.std(np.asarray(y_t)[100:]) < 5.0
     # Same seed, same answer.
-    again = rv.simulate(model, t_span=(0.0, 3.0), track=track, dt_save=0.01)
+    again = rv.simulate(model, t_span=(0.0, 3.0), track=track, flow=flow, dt_save=0.01)
     np.testing.assert_array_equal(np.asarray(again.ys), np.asarray(sim.ys))
