@@ -4,15 +4,26 @@ Every model is a vector field `f(t, y, params)` ([`vehicle_field`][]) with all p
 in one PyTree ([`Params`][]); [`load`][] reads a reference parameter set shipped in
 `railjax/vehicles/data/*.toml` and returns a [`VehicleModel`][].
 
-Models: `rjx-w1` (single suspended wheelset, 4 states), `rjx-w1-4500` (mu N = 4500 N),
-`bogie` (Cooperrider-type bogie, 12 states), `bogie-s1002` (the same on S1002/UIC60 contact
-tables), `coach` (Manchester benchmark vehicle 1 passenger coach).
+Models (`available()`): `rjx-w1` (single suspended wheelset, 4 states), `rjx-w1-4500`
+(mu N = 4500 N), `bogie` (Cooperrider-type bogie, 12 states), `bogie-s1002` (the same on
+S1002/UIC60 contact tables), `coach` (passenger coach with Manchester benchmark vehicle 1
+data, S1002/UIC60, 66 states), `coach-conical` (the coach on conical wheels).
+
+Time simulation: [`simulate`][] (also `railjax.simulate`) on ideal or irregular track
+([`irregular_track`][], ERRI B176 spectra), and [`ramp_down`][] for the brute-force
+nonlinear critical speed. All integration goes through `railjax.periodic.Flow`.
 """
 
 from ._bogie import (
     BogiePrimary as BogiePrimary,
     BogieSecondary as BogieSecondary,
     CooperriderBogie as CooperriderBogie,
+)
+from ._coach import (
+    Coach as Coach,
+    CoachGeometry as CoachGeometry,
+    CoachPrimary as CoachPrimary,
+    CoachSecondary as CoachSecondary,
 )
 from ._creep import (
     AbstractSaturation as AbstractSaturation,
@@ -43,9 +54,11 @@ from ._track import (
     irregular_track as irregular_track,
     IrregularTrack as IrregularTrack,
 )
+from ._tabulated import TabulatedWheelRail as TabulatedWheelRail
 from ._wheelrail import (
     AbstractWheelRail as AbstractWheelRail,
     ClosedFormWheelRail as ClosedFormWheelRail,
+    ConicalState as ConicalState,
 )
 from ._wheelset import SuspendedWheelset as SuspendedWheelset
 from ._simulate import (

@@ -48,13 +48,9 @@ _CLASSES = {
 
 
 def _register_optional():
-    # Models that need the contact package are imported lazily so that models 1 and 2 load
-    # even if it is unavailable.
-    try:
-        from ._coach import COACH_CLASSES
-        from ._tabulated import TABULATED_CLASSES
-    except ImportError:  # pragma: no cover - only without the contact package
-        return {}
+    from ._coach import COACH_CLASSES
+    from ._tabulated import TABULATED_CLASSES
+
     return {c.__name__: c for c in (*TABULATED_CLASSES, *COACH_CLASSES)}
 
 
