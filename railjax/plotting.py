@@ -68,21 +68,38 @@ def _state_index(state, state_names, n: int) -> tuple[int, str]:
     return i, label
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int, bool]]:
-    """Maximal runs `(start, stop, value)` of a boolean sequence, each overlapping the next by
-    one point, so that consecutive solid and dashed pieces join without a gap."""
-    out = []
-    start = 0
-    for k in range(1, len(mask) + 1):
-        if k == len(mask) or mask[k] != mask[start]:
-            out.append((start, min(k + 1, len(mask)), bool(mask[start])))
-            start = k
-    return out
+def _draw_branch(ax, x, y, stable, color, breaks=(), lw=1.8):
+    """Draw a branch solid where stable and dashed where unstable.
 
-
-def _draw_branch(ax, x, y, stable, color, lw=1.8):
-    for a, b, s in _runs(np.asarray(stable, dtype=bool)):
-        ax.plot(x[a:b], y[a:b], color=color, lw=lw, ls="-" if s else "--")
+    Where the stability changes between two points, both pieces end at a common break
+    point: the special point (Hopf, fold) in `breaks` that lies between them, else the
+    midpoint, so that the change of line style sits at the bifurcation."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    stable = np.asarray(stable, dtype=bool)
+    if x.size == 0:
+        return
+    pieces, cur = [], ([x[0]], [y[0]], bool(stable[0]))
+    for k in range(1, x.size):
+        if stable[k] != stable[k - 1]:
+            lo, hi = sorted((x[k - 1], x[k]))
+            # A fold lies just outside its two neighbours' parameter interval.
+            width = hi - lo
+            mid = 0.5 * (x[k - 1] + x[k])
+            near = [(abs(bx - mid), bx, by) for bx, by in breaks
+                    if lo - width <= bx <= hi + width]
+            if near:
+                _, bx, by = min(near)
+            else:
+                bx, by = mid, 0.5 * (y[k - 1] + y[k])
+            cur[0].append(bx)
+            cur[1].append(by)
+            pieces.append(cur)
+            cur = ([bx], [by], bool(stable[k]))
+        cur[0].append(x[k])
+        cur[1].append(y[k])
+    pieces.append(cur)
+    for px, py, s in pieces:
+        ax.plot(px, py, color=color, lw=lw, ls="-" if s else "--")
 
 
 def _nearest_amplitude(cycles, sp, i_state: int) -> float:
@@ -91,6 +108,17 @@ def _nearest_amplitude(cycles, sp, i_state: int) -> float:
     amp = np.asarray(cycles.amplitude)[:, i_state]
     i = min(max(sp.index, 0), len(amp) - 1)
     return float(0.5 * (amp[i] + amp[min(i + 1, len(amp) - 1)]))
+
+
+def _distinct(points, rtol: float = 1e-6) -> list:
+    """Special points without repeats (the same kind at the same parameter, which a
+    branch that passes a point twice reports twice)."""
+    out = []
+    for sp in points:
+        if not any(q.kind == sp.kind and abs(q.p - sp.p) <= rtol * (1 + abs(sp.p))
+                   for q in out):
+            out.append(sp)
+    return out
 
 
 def _hopf_kind(sp, cycles) -> str:
@@ -153,53 +181,77 @@ def plot_bifurcation_diagram(
     y_eq = np.asarray(equilibria.y)
     i, name = _state_index(state, state_names, y_eq.shape[1])
     p = np.asarray(equilibria.p)
+    eq_breaks = [(xs * sp.p, amplitude_scale * abs(float(sp.y[i])))
+                 for sp in equilibria.special_points]
     _draw_branch(ax, xs * p, amplitude_scale * np.abs(y_eq[:, i]), equilibria.stable,
-                 _EQ_COLOR)
+                 _EQ_COLOR, eq_breaks)
     handles = [
         Line2D([], [], color=_EQ_COLOR, ls="-", label="stable equilibria"),
         Line2D([], [], color=_EQ_COLOR, ls="--", label="unstable equilibria"),
     ]
     if cycles is not None:
         amp = np.asarray(cycles.amplitude)[:, i]
+        cycle_breaks = [(xs * sp.p, amplitude_scale * _nearest_amplitude(cycles, sp, i))
+                        for sp in cycles.special_points]
         _draw_branch(ax, xs * np.asarray(cycles.p), amplitude_scale * amp, cycles.stable,
-                     _CYCLE_COLOR)
+                     _CYCLE_COLOR, cycle_breaks)
         handles += [
             Line2D([], [], color=_CYCLE_COLOR, ls="-", label="stable limit cycles"),
             Line2D([], [], color=_CYCLE_COLOR, ls="--", label="unstable limit cycles"),
         ]
-    marks = []
     speed = parameter_label is None
-    for sp in equilibria.special_points:
-        if sp.kind == "hopf":
-            kind = _hopf_kind(sp, cycles)
-            marks.append((sp.p, abs(float(sp.y[i])), _HOPF_COLOR, "o",
-                          f"{kind}Hopf" + (", v_lin" if speed else ""),
-                          "v_lin" if speed else "Hopf", (8, 14)))
-        elif sp.kind == "fold":
-            marks.append((sp.p, abs(float(sp.y[i])), _EQ_COLOR, "s", "fold of equilibria",
-                          "fold", (8, 14)))
+    # (p, amplitude, colour, marker, legend text, tag on the curve or None)
+    marks = []
+    hopfs = sorted((sp for sp in equilibria.special_points if sp.kind == "hopf"),
+                   key=lambda sp: sp.p)
+    for k, sp in enumerate(hopfs):
+        first = k == 0 and speed
+        marks.append((sp.p, abs(float(sp.y[i])), _HOPF_COLOR, "o",
+                      f"{_hopf_kind(sp, cycles)}Hopf" + (", v_lin" if first else "") + ": "
+                      + _format_parameter(sp.p, speed_unit, parameter_label),
+                      ("v_lin" if first else "Hopf") if k == 0 else None))
+    for sp in _distinct(s for s in equilibria.special_points if s.kind == "fold"):
+        marks.append((sp.p, abs(float(sp.y[i])), _EQ_COLOR, "s", "fold of equilibria: "
+                      + _format_parameter(sp.p, speed_unit, parameter_label), None))
     if cycles is not None:
-        names = {"fold": "fold of cycles" + (", v_nlin" if speed else ""),
-                 "period_doubling": "period doubling", "neimark_sacker": "Neimark-Sacker",
-                 "branch_point": "branch point of cycles"}
-        tags = {"fold": "v_nlin" if speed else "fold", "period_doubling": "PD",
-                "neimark_sacker": "NS", "branch_point": "BP"}
-        for sp in cycles.special_points:
-            marks.append((sp.p, _nearest_amplitude(cycles, sp, i),
-                          _FOLD_COLOR if sp.kind == "fold" else "tab:purple", "D",
-                          names.get(sp.kind, sp.kind), tags.get(sp.kind, sp.kind), (-10, 6)))
-    for pk, ak, color, marker, what, tag, offset in marks:
-        # The values go into the legend, which cannot overlap the curves' labels; the marker
-        # itself gets a short tag.
-        label = f"{what}: {_format_parameter(pk, speed_unit, parameter_label)}"
+        points = _distinct(cycles.special_points)
+        folds = [sp for sp in points if sp.kind == "fold"]
+        # v_nlin is the lowest fold of the hunting branch; other folds (and the branch's
+        # other special points) are grouped into one legend entry per kind.
+        lowest = min(folds, key=lambda sp: sp.p) if folds else None
+        if lowest is not None:
+            marks.append((lowest.p, _nearest_amplitude(cycles, lowest, i), _FOLD_COLOR, "D",
+                          "fold of cycles" + (", v_nlin" if speed else "") + ": "
+                          + _format_parameter(lowest.p, speed_unit, parameter_label),
+                          "v_nlin" if speed else "fold"))
+        groups = {"fold": ("other folds of cycles", "tab:brown", "D"),
+                  "branch_point": ("branch points of cycles", "tab:purple", "P"),
+                  "period_doubling": ("period doubling", "tab:green", "v"),
+                  "neimark_sacker": ("Neimark-Sacker", "tab:olive", "^")}
+        for kind, (text, color, marker) in groups.items():
+            rest = sorted((sp for sp in points if sp.kind == kind and sp is not lowest),
+                          key=lambda sp: sp.p)
+            if not rest:
+                continue
+            values = ", ".join(f"{xs * sp.p:.4g}" for sp in rest[:4])
+            values += ", ..." if len(rest) > 4 else ""
+            unit = "" if parameter_label else f" {speed_unit}"
+            for k, sp in enumerate(rest):
+                marks.append((sp.p, _nearest_amplitude(cycles, sp, i), color, marker,
+                              f"{text}: {values}{unit}" if k == 0 else None, None))
+    for pk, ak, color, marker, label, tag in marks:
+        # The values go into the legend, which cannot overlap the curves; the marker itself
+        # gets a short tag (v_lin, v_nlin) at most.
         ax.plot(xs * pk, amplitude_scale * ak, marker=marker, color=color, ms=8,
                 ls="none", zorder=5)
-        handles.append(Line2D([], [], marker=marker, color=color, ls="none", ms=8,
-                              label=label))
-        if annotate:
-            ax.annotate(tag, (xs * pk, amplitude_scale * ak), xytext=offset,
-                        textcoords="offset points", fontsize=9, color=color,
-                        ha="left" if offset[0] > 0 else "right", fontweight="bold")
+        if label is not None:
+            handles.append(Line2D([], [], marker=marker, color=color, ls="none", ms=8,
+                                  label=label))
+        if annotate and tag is not None:
+            right = color == _HOPF_COLOR
+            ax.annotate(tag, (xs * pk, amplitude_scale * ak), xytext=(8, 14) if right
+                        else (-10, 6), textcoords="offset points", fontsize=9, color=color,
+                        ha="left" if right else "right", fontweight="bold")
     if amplitude_label is None:
         unit = {1e3: " [mm]", 1.0: " [m]"}.get(amplitude_scale, "")
         amplitude_label = f"max |{name}|{unit}"
