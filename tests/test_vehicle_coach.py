@@ -117,3 +117,25 @@ def test_series_damper_states_relax():
     d = model.layout.split(model.vector_field(0.0, y, model.params))
     np.testing.assert_allclose(float(d["s_yd1l"]), -(0.04 + (2.4e4 - 1e4) / 2.5e4), rtol=1e-3)
     assert float(d["s_yd1r"]) == 0.0
+
+
+@pytest.mark.slow
+def test_coach_on_irregular_track():
+    import diffrax as dfx
+    import jax
+
+    import railjax as rj
+
+    model = rv.load("coach")
+    track = rv.irregular_track(jax.random.PRNGKey(3), level="low")
+    flow = rj.Flow(dfx.Tsit5(), rtol=1e-6, atol=1e-9)
+    sim = rv.simulate(model, t_span=(0.0, 2.0), track=track, flow=flow)
+    assert bool(sim.success)
+    y_t, _ = track.lateral(50.0 * sim.ts + 9.5 + 1.28)
+    rel = np.asarray(sim["y_ws1"]) - np.asarray(y_t)
+    # The wheelset follows the rails within the flange clearance, and cross-level rolls the
+    # car body (the ideal-track run stays exactly centred).
+    assert 1e-4 < np.max(np.abs(rel)) < 1.2e-2
+    assert np.max(np.abs(np.asarray(sim["phi_cb"]))) > 1e-4
+    ideal = rv.simulate(model, t_span=(0.0, 0.5), flow=flow)
+    assert np.max(np.abs(np.asarray(ideal.ys))) == 0.0
