@@ -531,11 +531,12 @@ def plot_sweep_heatmap(
     **Arguments:**
 
     - `ax`: a matplotlib `Axes`.
-    - `result`: a 2-d array of values `z[a, b]` (`a` along `y`, `b` along `x`), or a dict
-        of such grids (`{"v_lin": ..., "v_nlin": ...}`), in which case `field` picks one
-        (default: the first).
-    - `field`: which grid of a dict to draw.
-    - `x`, `y`: the swept values of the second and first axis (default: indices).
+    - `result`: a `SweepResult` of `rj.sweep` over two parameters (failed points are
+        drawn grey), a dict of 2-d grids (`{"v_lin": ..., "v_nlin": ...}`), or one 2-d
+        array of values `z[a, b]` (`a` along `y`, `b` along `x`).
+    - `field`: which output to draw when there are several (default: the first).
+    - `x`, `y`: the swept values of the second and first axis (default: the sweep's axes,
+        else indices); pass them to rescale (for example to MN/m).
     - `xlabel`, `ylabel`, `label`: axis and colour bar labels.
     - `scale`: factor applied to the values (`3.6` for m/s to km/h).
     - `cmap`: colour map; NaN cells (failed points) are drawn grey.
@@ -543,7 +544,7 @@ def plot_sweep_heatmap(
 
     **Returns:** `ax`.
     """
-    grid, field = _sweep_grid(result, field)
+    grid, field, x, y, xlabel, ylabel = _sweep_grid(result, field, x, y, xlabel, ylabel)
     label = label or field
     z = scale * np.asarray(grid, dtype=float)
     if z.ndim != 2:
@@ -581,15 +582,29 @@ def _edges(c: np.ndarray) -> np.ndarray:
     return np.concatenate([[2 * c[0] - mid[0]], mid, [2 * c[-1] - mid[-1]]])
 
 
-def _sweep_grid(result, field):
-    """The 2-d grid to draw: `result` itself, or `result[field]` for a dict of grids."""
+def _sweep_grid(result, field, x, y, xlabel, ylabel):
+    """The 2-d grid to draw and its axes: from a `SweepResult`, a dict of grids, or an
+    array."""
+    from .sweeps import SweepResult
+
+    if isinstance(result, SweepResult):
+        if len(result.axes) != 2:
+            raise ValueError(f"plot_sweep_heatmap needs a sweep over two parameters, got "
+                             f"{len(result.axes)}")
+        grid, field = _sweep_grid(result.outputs, field, x, y, xlabel, ylabel)[:2]
+        grid = np.where(np.asarray(result.ok), np.asarray(grid, dtype=float), np.nan)
+        y = result.axes[0] if y is None else y
+        x = result.axes[1] if x is None else x
+        ylabel = result.names[0] if ylabel is None else ylabel
+        xlabel = result.names[1] if xlabel is None else xlabel
+        return grid, field, x, y, xlabel, ylabel
     if isinstance(result, dict):
         if field is None:
             field = next(iter(result))
         if field not in result:
             raise ValueError(f"unknown field {field!r}; the sweep holds {tuple(result)}")
-        return np.asarray(result[field]), field
-    return np.asarray(result), field
+        return np.asarray(result[field]), field, x, y, xlabel, ylabel
+    return np.asarray(result), field, x, y, xlabel, ylabel
 
 
 def plot_contact_geometry(ax, table, **kwargs):

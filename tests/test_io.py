@@ -202,3 +202,23 @@ def test_save_rejects_other_objects(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert not (tmp_path / "x.npz").exists()
+
+
+def _small_sweep():
+    params = {"k": jnp.asarray(1.0), "c": jnp.asarray(0.5)}
+    return rj.sweep(lambda p: {"v": p["k"] * 10.0 + p["c"], "n": jnp.asarray(3)}, params,
+                    (lambda p: p["k"], lambda p: p["c"]),
+                    (np.linspace(1.0, 2.0, 3), np.array([0.1, 0.2])), names=("k", "c"))
+
+
+def test_sweep_result_round_trip(tmp_path):
+    result = _small_sweep()
+    back = rj.io.load(rj.io.save(result, tmp_path / "sweep.npz"))
+    assert isinstance(back, rj.SweepResult)
+    assert back.names == result.names and back.errors == result.errors
+    for a, b in zip(result.axes, back.axes):
+        assert_bits_equal(a, b)
+    assert_bits_equal(result.ok, back.ok)
+    assert set(back.outputs) == {"v", "n"}
+    for key in ("v", "n"):
+        assert_bits_equal(result.outputs[key], back.outputs[key])

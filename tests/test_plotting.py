@@ -115,3 +115,15 @@ def test_contact_geometry_reexport(tmp_path):
     rj.plotting.plot_contact_geometry(tuple(axes), table)
     assert axes[0].get_xlabel() and axes[1].get_xlabel()
     _render(fig, tmp_path, "contact")
+
+
+def test_sweep_heatmap_from_sweep_result():
+    from test_io import _small_sweep
+
+    result = _small_sweep()
+    fig, ax = _ax()
+    rj.plotting.plot_sweep_heatmap(ax, result, "v")
+    assert (ax.get_xlabel(), ax.get_ylabel()) == ("c", "k")
+    assert "20.2" in [t.get_text() for t in ax.texts]
+    with pytest.raises(ValueError, match="unknown field"):
+        rj.plotting.plot_sweep_heatmap(ax, result, "nope")
