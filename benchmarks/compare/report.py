@@ -13,7 +13,7 @@ COLS = [
     ("period_err", "period err"),
     ("mult_err", "lead mult err"),
     ("fast_mult_err", "fast mult err"),
-    ("fold_mult_err", "|mu_c - 1| at fold"),
+    ("fold_mult_err", "fold mult err (mu_c - 1)"),
     ("fold_amp_err", "fold amp err"),
     ("fold_period_err", "fold period err"),
     ("n_points", "points"),
@@ -126,8 +126,8 @@ def markdown(results):
         "checked at every branch point with |p - p_fold| >= 1e-3, amplitude = radius of a point "
         "of the computed orbit. `first call` includes compilation (JAX) or the model build "
         "(AUTO-07p compiles its equation file with gfortran on every call); `warm` is the "
-        "median of the repeated runs. `|mu_c - 1| at fold`: at a fold of cycles a second "
-        "multiplier is exactly 1.",
+        "median of the repeated runs. At a fold of cycles a second "
+        "multiplier is exactly 1, and `fold mult err` is the distance of the computed one from 1.",
         "",
     ]
     for name, entry in results["problems"].items():

@@ -174,7 +174,13 @@ def main(argv=None):
     ap.add_argument("--reuse-monodromy", action="store_true",
                     help="quote benchmarks/results/monodromy_accuracy.json without rerunning")
     ap.add_argument("--out", default=str(RESULTS / "compare"))
+    ap.add_argument("--report-only", action="store_true",
+                    help="rewrite the markdown from an existing OUT.json, run nothing")
     args = ap.parse_args(argv)
+    if args.report_only:
+        results = json.loads(pathlib.Path(args.out + ".json").read_text())
+        pathlib.Path(args.out + ".md").write_text(report.markdown(results))
+        return
     t_start = time.perf_counter()
     env = environment()
     _log(f"compare: {env['date_utc']}, {env['machine']['cpu']}, load {env['machine']['load_average_start']}")

@@ -80,7 +80,7 @@ def _compact_monodromy():
 # -- vmap scaling ----------------------------------------------------------------------------
 
 
-def vmap_study(batches=(1, 4, 16, 64, 256), repeats=3, max_steps=40):
+def vmap_study(batches=(1, 8, 64, 256), repeats=3, max_steps=40):
     params = helpers.subcritical_params(-0.5)
 
     def one(a):

@@ -93,7 +93,7 @@ class Shooter:
 
     def correct(self, u0, p):
         sol = root(self.residual, u0, args=(p,), method="hybr",
-                   options={"xtol": 1e-11, "maxfev": 15 * (self.n + 1)})
+                   options={"xtol": 1e-11, "maxfev": 8 * (self.n + 1)})
         ok = np.max(np.abs(self.residual(sol.x, p))) < 1e-7 and sol.x[-1] > 0
         return sol.x, bool(ok)
 
@@ -148,7 +148,13 @@ def config(problem):
                 y_start=[1.4, 0.0, 2.0][:n], transient=60.0, p_end=problem.p_cyc_span[0])
 
 
-def pipeline(problem):
+TIME_BUDGET_S = 300.0  # per pipeline: the whole benchmark must stay under 20 minutes
+
+
+def pipeline(problem, budget_s=TIME_BUDGET_S):
+    import time
+
+    t_start = time.perf_counter()
     run = ToolRun()
     cfg = config(problem)
     run.hopf_p = find_hopf(problem)
@@ -164,6 +170,9 @@ def pipeline(problem):
     run.points.append(shooter.point(u, p))
     dp, hist = cfg["dp"], [(p, u)]
     while abs(dp) >= cfg["dp_min"] and (p + dp) > cfg["p_end"]:
+        if time.perf_counter() - t_start > budget_s:
+            run.failures.append(f"stopped at the time budget ({budget_s:.0f} s) at p = {p:.6g}")
+            break
         guess = u if len(hist) < 2 else u + (u - hist[-2][1]) * dp / (p - hist[-2][0])
         u_new, ok = shooter.correct(guess, p + dp)
         if ok and abs(u_new[-1] - u[-1]) < 0.2 * u[-1]:
