@@ -41,6 +41,8 @@ from .tuning import (
     implicit_root as implicit_root,
     linear_critical_speed as linear_critical_speed,
     nonlinear_critical_speed as nonlinear_critical_speed,
+    TuneResult as TuneResult,
+    tune as tune,
 )
 
 from .sweeps import SweepResult as SweepResult, sweep as sweep

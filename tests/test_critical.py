@@ -134,3 +134,21 @@ def test_wheelset_gradients_match_finite_differences(wheelset):
         grad = jax.grad(lambda x: fn(eqx.tree_at(lens, model.params, x)))(lens(model.params))
         fd = _fd(fn, model.params, lens)
         assert abs(float(grad) - fd) < 1e-4 * abs(fd), (name, float(grad), fd)
+
+
+def test_tune_reaches_the_analytic_optimum(exact_cs):
+    problem, cs = exact_cs
+
+    def objective(p):
+        # Maximal when v_nlin = -1, i.e. a^2 / 4 = 0.9: a = sqrt(3.6).
+        v = rj.nonlinear_critical_speed(problem, p, cs.fold_guess)[0]
+        return -((v + 1.0) ** 2)
+
+    res = rj.tune(problem, objective, where=(lambda p: p["a"],), bounds=((1.5, 2.5),),
+                  recheck_range=(-1.5, 0.4),
+                  recheck_kwargs={"flow": rj.Flow(cs.cycles.flow.solver, rtol=1e-10,
+                                                  atol=1e-12)})
+    assert abs(res.values[0] - np.sqrt(3.6)) < 1e-5
+    assert res.objective > res.initial_objective
+    # Re-checked by a full continuation at the optimum.
+    assert abs(res.recheck.v_nlin - (-1.0)) < 1e-7

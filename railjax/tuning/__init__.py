@@ -10,3 +10,4 @@ from ._critical import (
     nonlinear_critical_speed as nonlinear_critical_speed,
 )
 from ._implicit import implicit_root as implicit_root
+from ._tune import TuneResult as TuneResult, tune as tune
