@@ -94,6 +94,7 @@ def continuation(
     callback: Callable | None = None,
     progress: bool = False,
     tangent: Array | None = None,
+    checkpoint=None,
 ) -> RawBranch:
     """Follow a branch with a Python loop around one compiled step.
 
@@ -109,6 +110,9 @@ def continuation(
     - `progress`: show a progress bar (tqdm, if installed) on standard error.
     - `tangent`: start on the hyperplane orthogonal to this direction in `(u, p)` instead of
       at fixed `p0` (see `PALC.init`), e.g. along the amplitude at a Hopf point.
+    - `checkpoint`: a path. After every accepted point the points so far and the state are
+      written there (npz); if the file exists when the run starts, the run resumes from it
+      and recomputes nothing. Delete the file to start afresh.
 
     **Returns:** a `RawBranch`. Interrupting with Ctrl-C returns what was computed so far,
     with `RESULTS.early_stop`.
@@ -118,6 +122,8 @@ def continuation(
     state = _init(problem, alg, u0, p0, jnp.asarray(direction, dtype=dtype), tangent)
     size = max_steps + 1
     records = [jax.tree_util.tree_map(np.asarray, _record(state))] if bool(state.accepted) else []
+    if checkpoint is not None:
+        state, records = _resume(checkpoint, state, records)
     result = state.result
     bar = _progress_printer(progress)
     try:
@@ -125,6 +131,8 @@ def continuation(
             state = _step(problem, alg, state, p_span, max_steps)
             if bool(state.accepted):
                 records.append(jax.tree_util.tree_map(np.asarray, _record(state)))
+                if checkpoint is not None:
+                    _save_checkpoint(checkpoint, state, records)
                 if bar is not None:
                     bar.update(1)
                     bar.set_postfix(p=f"{float(state.p):.6g}", ds=f"{float(state.ds):.3g}")
@@ -187,3 +195,45 @@ def continuation_scan(
 
     state, buffers, n = jax.lax.while_loop(cond, body, (state, buffers, n0))
     return _raw(buffers, n, state.num_steps, state.result)
+
+
+_CHECKPOINT_FORMAT = 1
+
+
+def _save_checkpoint(path, state: ContinuationState, records) -> None:
+    import os
+
+    leaves = jax.tree_util.tree_leaves(state)
+    rec_leaves = [jax.tree_util.tree_leaves(r) for r in records]
+    arrays = {f"s{i}": np.asarray(x) for i, x in enumerate(leaves)}
+    for k, rl in enumerate(zip(*rec_leaves)):
+        arrays[f"r{k}"] = np.stack(rl)
+    tmp = str(path) + ".tmp.npz"
+    np.savez(tmp, format=np.asarray(_CHECKPOINT_FORMAT), num_records=len(records), **arrays)
+    os.replace(tmp, path)  # atomic: a run killed mid-write leaves the previous checkpoint
+
+
+def _resume(path, state: ContinuationState, records):
+    import os
+
+    if not os.path.exists(path):
+        return state, records
+    with np.load(path, allow_pickle=False) as data:
+        if int(data["format"]) != _CHECKPOINT_FORMAT:
+            raise ValueError(f"checkpoint {path} has format {int(data['format'])}, "
+                             f"this railjax writes {_CHECKPOINT_FORMAT}")
+        leaves, treedef = jax.tree_util.tree_flatten(state)
+        new = []
+        for i, x in enumerate(leaves):
+            y = data[f"s{i}"]
+            if y.shape != np.shape(x):
+                raise ValueError(f"checkpoint {path} does not match this problem "
+                                 f"(state leaf {i}: {y.shape} vs {np.shape(x)})")
+            new.append(jnp.asarray(y, dtype=jnp.asarray(x).dtype))
+        state = jax.tree_util.tree_unflatten(treedef, new)
+        rec_def = jax.tree_util.tree_structure(_record(state))
+        n = int(data["num_records"])
+        cols = [data[f"r{k}"] for k in range(rec_def.num_leaves)]
+        records = [jax.tree_util.tree_unflatten(rec_def, [c[j] for c in cols])
+                   for j in range(n)]
+    return state, records

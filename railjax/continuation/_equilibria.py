@@ -223,6 +223,7 @@ def continue_equilibria(
     callback=None,
     progress: bool = False,
     throw: bool = False,
+    checkpoint=None,
 ) -> EquilibriumBranch:
     """Follow a branch of equilibria of `y' = f(t, y, params)` in the parameter `where(params)`.
 
@@ -249,6 +250,8 @@ def continue_equilibria(
     - `callback`: `callback(state) -> bool | None` after every step; `True` stops.
     - `progress`: show a progress bar.
     - `throw`: raise `RuntimeError` if the run ended abnormally (minimum step, NaN).
+    - `checkpoint`: a path; the run saves itself there after every point and resumes from
+      it when restarted (see `continuation`).
 
     **Returns:** an `EquilibriumBranch`.
 
@@ -260,7 +263,7 @@ def continue_equilibria(
     problem = EquilibriumProblem(f, params, where)
     raw = continuation(
         problem, alg, y0, p0, p_span=p_span, max_steps=max_steps, direction=direction,
-        callback=callback, progress=progress,
+        callback=callback, progress=progress, checkpoint=checkpoint,
     )
     if int(raw.num_points) == 0:
         res = np.max(np.abs(np.asarray(f(jnp.zeros(()), y0, params))))

@@ -317,6 +317,7 @@ def continue_cycles(
     events=("fold", "period_doubling", "neimark_sacker", "branch_point"),
     callback=None,
     progress: bool = False,
+    checkpoint=None,
 ) -> CycleBranch:
     """Follow a branch of limit cycles of `f(t, y, params)` in the parameter `where(params)`.
 
@@ -343,7 +344,8 @@ def continue_cycles(
     - `u_scale`, `p_scale`: arclength scaling (defaults: ten times the start cycle's
       amplitude, a tenth of `p_span`).
     - `events`: the special points to detect and locate.
-    - `callback`, `progress`: as in `continue_equilibria`.
+    - `callback`, `progress`, `checkpoint`: as in `continue_equilibria` (a checkpointed run
+      resumes where it stopped).
 
     **Returns:** a `CycleBranch`.
 
@@ -391,7 +393,7 @@ def continue_cycles(
         )
     raw = continuation(problem, algorithm, u0, jnp.asarray(p0, dtype=float), p_span=p_span,
                        max_steps=max_steps, direction=side, callback=callback,
-                       progress=progress, tangent=tangent)
+                       progress=progress, tangent=tangent, checkpoint=checkpoint)
     k = int(raw.num_points)
     if k == 0:
         raise ValueError(
