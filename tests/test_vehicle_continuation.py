@@ -47,8 +47,11 @@ def test_ramp_down_below_hopf_speed():
     v_hopf = scipy.optimize.brentq(lambda s: _lead(model, s), 40.0, 70.0)
     ramp = rv.ramp_down(model, 70.0, 30.0, dv=2.0, dwell=3.0, settle=4.0)
     v_nl = float(ramp.critical_speed)
-    # Subcritical hunting: the cycle survives well below the linear critical speed.
-    assert 35.0 < v_nl < v_hopf - 3.0
+    # Hunting survives below the linear critical speed (bistable range), with a flange-
+    # bounded amplitude; the ramp stops at the first speed where it decays.
+    assert 45.0 < v_nl < v_hopf
+    assert np.all(np.asarray(ramp.sustained)[:-1]) and not bool(ramp.sustained[-1])
+    assert np.all(np.asarray(ramp.amplitudes)[:-1] > 7e-3)
     assert np.all(np.diff(np.asarray(ramp.speeds)) < 0)
 
 

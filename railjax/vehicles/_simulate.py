@@ -148,14 +148,16 @@ class RampDown(eqx.Module):
     **Attributes:**
 
     - `speeds`: speeds visited, m/s (decreasing).
-    - `amplitudes`: max |observed state| over the second half of each dwell, m.
-    - `critical_speed`: the lowest speed at which the motion still hunted (amplitude
-        above `threshold`); NaN if it never hunted. The true nonlinear critical speed
-        lies between it and the next lower speed.
+    - `amplitudes`: max |observed state| over the last quarter of each dwell, m.
+    - `sustained`: whether the oscillation was sustained at that speed (amplitude above
+        `threshold` and not decaying: last quarter >= `decay_ratio` x second quarter).
+    - `critical_speed`: the lowest speed with a sustained oscillation; NaN if none. The
+        nonlinear critical speed lies between it and the next lower speed.
     """
 
     speeds: Float[Array, " k"]
     amplitudes: Float[Array, " k"]
+    sustained: Array
     critical_speed: Float[Array, ""]
 
 
@@ -170,6 +172,7 @@ def ramp_down(
     state: str | None = None,
     kick: float = 5e-3,
     threshold: float = 5e-4,
+    decay_ratio: float = 0.95,
     flow: Flow | None = None,
     progress=False,
 ) -> RampDown:
@@ -192,6 +195,9 @@ def ramp_down(
         wheelset lateral displacement).
     - `kick`: initial value of `state`, m.
     - `threshold`: amplitude below which the motion counts as decayed, m.
+    - `decay_ratio`: an oscillation whose amplitude in the last quarter of the dwell is
+        below this fraction of that in the second quarter counts as decaying (a dying
+        transient is not hunting, however large it still is).
     - `flow`: integration strategy (see [`simulate`][]).
 
     **Returns:**
@@ -203,28 +209,34 @@ def ramp_down(
     state = model.layout.coordinates[0] if state is None else state
     idx = model.layout.index(state)
     y = model.y0().at[idx].set(kick)
-    speeds, amps = [], []
+    speeds, amps, kept = [], [], []
     v = float(v_start)
     first = True
     while v >= v_stop - 1e-12:
         m = model.with_speed(v)
         span = dwell + (settle if first else 0.0)
         sim = simulate(m, y, (0.0, span), flow=flow, segment=span, dt_save=min(0.005, dwell / 50))
-        x = np.asarray(sim.ys[:, idx])
-        tail = x[np.asarray(sim.ts) >= span - dwell / 2]
-        amp = float(np.max(np.abs(tail)))
+        x = np.abs(np.asarray(sim.ys[:, idx]))
+        ts = np.asarray(sim.ts) - (span - dwell)
+        amp = float(np.max(x[ts >= 0.75 * dwell]))
+        early = float(np.max(x[(ts >= 0.25 * dwell) & (ts < 0.5 * dwell)]))
+        ok = amp >= threshold and amp >= decay_ratio * early
         speeds.append(v)
         amps.append(amp)
+        kept.append(ok)
         if progress:
-            print(f"ramp_down: V = {v:7.2f} m/s, amplitude {amp * 1e3:.3f} mm", file=sys.stderr)
+            print(f"ramp_down: V = {v:7.2f} m/s, amplitude {amp * 1e3:.3f} mm, "
+                  f"{'sustained' if ok else 'decaying'}", file=sys.stderr)
         y = sim.ys[-1]
         first = False
-        if amp < threshold:
+        if not ok:
             break
         v -= dv
-    speeds_a, amps_a = np.asarray(speeds), np.asarray(amps)
-    hunting = amps_a >= threshold
-    v_crit = float(speeds_a[hunting].min()) if hunting.any() else float("nan")
+    speeds_a, amps_a, kept_a = np.asarray(speeds), np.asarray(amps), np.asarray(kept)
+    v_crit = float(speeds_a[kept_a].min()) if kept_a.any() else float("nan")
     return RampDown(
-        speeds=jnp.asarray(speeds_a), amplitudes=jnp.asarray(amps_a), critical_speed=jnp.asarray(v_crit)
+        speeds=jnp.asarray(speeds_a),
+        amplitudes=jnp.asarray(amps_a),
+        sustained=jnp.asarray(kept_a),
+        critical_speed=jnp.asarray(v_crit),
     )
