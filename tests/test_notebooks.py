@@ -3,7 +3,7 @@
 Each runs in a fresh kernel with the notebooks folder as working directory; outputs are not
 written back. Wall times measured on the project's shared 2-core CPU (load average ~10 from
 other jobs, so several times slower than on a quiet machine): 01 ~100 s, 02 ~155 s,
-03 ~265 s, 04 ~110 s, 05 ~185 s. All take over 40 s, so the execution tests are `slow`;
+03 ~265 s, 04 ~90 s, 05 ~105-140 s. All take over 40 s, so the execution tests are `slow`;
 the structure checks (question first, x64 in the first code cell, public API only, small
 committed outputs) run by default.
 """
