@@ -213,8 +213,10 @@ class PALC(eqx.Module):
         p_min, p_max = p_span[0], p_span[1]
         p_out = jnp.where(ok, p_new, state.p)
         too_small = (~ok) & (jnp.abs(ds_next) < self.stepsize.ds_min)
-        above = ok & (p_out > p_max)
-        below = ok & (p_out < p_min)
+        # Stop on leaving the span (a start just outside it, e.g. a cycle predicted off a
+        # Hopf point at the boundary, is allowed to walk in first).
+        above = ok & (p_out > p_max) & (state.p <= p_max)
+        below = ok & (p_out < p_min) & (state.p >= p_min)
         exhausted = num_steps >= max_steps
         result = RESULTS.where(
             above,

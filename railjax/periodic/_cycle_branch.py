@@ -378,7 +378,7 @@ def continue_cycles(
         # Explicit by default: shooting integrates one period many times, and Tsit5 costs
         # ~100x less per step than Kvaerno5 here; pass `flow=rj.Flow()` for stiff models.
         flow = Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
-    if not (p_span[0] <= p0 <= p_span[1]):
+    if isinstance(start, Cycle) and not (p_span[0] <= p0 <= p_span[1]):
         raise ValueError(f"the start parameter {p0} lies outside p_span {tuple(p_span)}")
     section.check_index(int(jnp.shape(s0)[0]))
     u0 = jnp.concatenate([jnp.asarray(s0, dtype=float), jnp.asarray(t0, dtype=float)[None]])
