@@ -85,6 +85,7 @@ def wheelset():
     return model, cs
 
 
+@pytest.mark.slow
 def test_wheelset_critical_speeds(wheelset):
     model, cs = wheelset
     assert 60 < cs.v_lin < 100 and cs.v_nlin <= cs.v_lin
@@ -103,6 +104,7 @@ def _fd(fn, params, where, rel=1e-4):
     return (float(up) - float(dn)) / (2 * h)
 
 
+@pytest.mark.slow
 def test_wheelset_gradients_match_finite_differences(wheelset):
     model, cs = wheelset
     leaves = {
