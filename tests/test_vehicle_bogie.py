@@ -11,7 +11,6 @@ import scipy.optimize
 import railjax as rj
 import railjax.vehicles as rv
 
-
 # Explicit and cheap to compile; the bogie is not stiff at these tolerances.
 _TSIT5 = rj.periodic.Flow(dfx.Tsit5(), rtol=1e-7, atol=1e-10)
 

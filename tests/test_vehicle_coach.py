@@ -17,7 +17,7 @@ _NO_DAMPERS = {
 }
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _springs_only():
     return rv.load("coach-conical", **_NO_DAMPERS)
 

@@ -14,7 +14,7 @@ import railjax.vehicles as rv
 MODELS = rv.available()
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _load(name):
     # Tabulated models build their contact table on load (about a second each, after a
     # one-off compile); load every model once per test session.

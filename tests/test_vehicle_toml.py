@@ -1,13 +1,13 @@
 """Parameter files: TOML round trip, overrides and validation errors naming the field."""
 
 import math
-import tomllib
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import tomllib
 
 import railjax.vehicles as rv
 from railjax.vehicles._toml import dumps

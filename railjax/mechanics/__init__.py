@@ -3,18 +3,14 @@
 Nothing here knows about railways; `railjax.vehicles` assembles these into vehicles.
 """
 
-from ._bodies import (
-    point_displacement as point_displacement,
-    point_jacobian as point_jacobian,
-    POSE as POSE,
-    RigidBody as RigidBody,
-)
-from ._elements import (
-    AbstractForceElement as AbstractForceElement,
-    BumpStop as BumpStop,
-    LinearDamper as LinearDamper,
-    LinearSpring as LinearSpring,
-    PiecewiseLinearDamper as PiecewiseLinearDamper,
-    SeriesSpringDamper as SeriesSpringDamper,
-    YawDamper as YawDamper,
-)
+from ._bodies import POSE as POSE
+from ._bodies import RigidBody as RigidBody
+from ._bodies import point_displacement as point_displacement
+from ._bodies import point_jacobian as point_jacobian
+from ._elements import AbstractForceElement as AbstractForceElement
+from ._elements import BumpStop as BumpStop
+from ._elements import LinearDamper as LinearDamper
+from ._elements import LinearSpring as LinearSpring
+from ._elements import PiecewiseLinearDamper as PiecewiseLinearDamper
+from ._elements import SeriesSpringDamper as SeriesSpringDamper
+from ._elements import YawDamper as YawDamper

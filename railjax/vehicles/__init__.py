@@ -14,56 +14,40 @@ Time simulation: [`simulate`][] (also `railjax.simulate`) on ideal or irregular 
 nonlinear critical speed. All integration goes through `railjax.periodic.Flow`.
 """
 
-from ._bogie import (
-    BogiePrimary as BogiePrimary,
-    BogieSecondary as BogieSecondary,
-    CooperriderBogie as CooperriderBogie,
-)
-from ._coach import (
-    Coach as Coach,
-    CoachGeometry as CoachGeometry,
-    CoachPrimary as CoachPrimary,
-    CoachSecondary as CoachSecondary,
-)
-from ._creep import (
-    AbstractSaturation as AbstractSaturation,
-    closed_form_creep as closed_form_creep,
-    NoSaturation as NoSaturation,
-    VermeulenJohnsonSaturation as VermeulenJohnsonSaturation,
-)
+from ._bogie import BogiePrimary as BogiePrimary
+from ._bogie import BogieSecondary as BogieSecondary
+from ._bogie import CooperriderBogie as CooperriderBogie
+from ._coach import Coach as Coach
+from ._coach import CoachGeometry as CoachGeometry
+from ._coach import CoachPrimary as CoachPrimary
+from ._coach import CoachSecondary as CoachSecondary
+from ._creep import AbstractSaturation as AbstractSaturation
+from ._creep import NoSaturation as NoSaturation
+from ._creep import VermeulenJohnsonSaturation as VermeulenJohnsonSaturation
+from ._creep import closed_form_creep as closed_form_creep
 from ._layout import StateLayout as StateLayout
-from ._model import (
-    available as available,
-    from_dict as from_dict,
-    from_toml as from_toml,
-    load as load,
-    save as save,
-    to_toml as to_toml,
-    VehicleModel as VehicleModel,
-)
-from ._params import (
-    Operating as Operating,
-    Params as Params,
-    validate as validate,
-    vehicle_field as vehicle_field,
-)
-from ._track import (
-    AbstractTrack as AbstractTrack,
-    erri_b176_psd as erri_b176_psd,
-    IdealTrack as IdealTrack,
-    irregular_track as irregular_track,
-    IrregularTrack as IrregularTrack,
-)
+from ._model import VehicleModel as VehicleModel
+from ._model import available as available
+from ._model import from_dict as from_dict
+from ._model import from_toml as from_toml
+from ._model import load as load
+from ._model import save as save
+from ._model import to_toml as to_toml
+from ._params import Operating as Operating
+from ._params import Params as Params
+from ._params import validate as validate
+from ._params import vehicle_field as vehicle_field
+from ._simulate import RampDown as RampDown
+from ._simulate import Simulation as Simulation
+from ._simulate import ramp_down as ramp_down
+from ._simulate import simulate as simulate
 from ._tabulated import TabulatedWheelRail as TabulatedWheelRail
-from ._wheelrail import (
-    AbstractWheelRail as AbstractWheelRail,
-    ClosedFormWheelRail as ClosedFormWheelRail,
-    ConicalState as ConicalState,
-)
+from ._track import AbstractTrack as AbstractTrack
+from ._track import IdealTrack as IdealTrack
+from ._track import IrregularTrack as IrregularTrack
+from ._track import erri_b176_psd as erri_b176_psd
+from ._track import irregular_track as irregular_track
+from ._wheelrail import AbstractWheelRail as AbstractWheelRail
+from ._wheelrail import ClosedFormWheelRail as ClosedFormWheelRail
+from ._wheelrail import ConicalState as ConicalState
 from ._wheelset import SuspendedWheelset as SuspendedWheelset
-from ._simulate import (
-    ramp_down as ramp_down,
-    RampDown as RampDown,
-    simulate as simulate,
-    Simulation as Simulation,
-)

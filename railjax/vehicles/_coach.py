@@ -28,7 +28,7 @@ import numpy as np
 
 from .._custom_types import Array, Float
 from .._misc import as_param
-from ..mechanics import BumpStop, point_jacobian, RigidBody, SeriesSpringDamper
+from ..mechanics import BumpStop, RigidBody, SeriesSpringDamper, point_jacobian
 from ._layout import StateLayout
 from ._wheelrail import AbstractWheelRail
 
@@ -199,14 +199,13 @@ class Coach(eqx.Module):
         y_t, slope_t = track.lateral(x_track)
         phi_t, dphi_t = track.cross_level(x_track)
         y_rel, v_rel = y_ws - y_t, vy_ws - speed * slope_t
-        state, roll_rate, z_rate = wr.kinematics(y_rel, v_rel)
+        # Every coach damper is a series element (its force depends on elongation and
+        # internal state only), so point velocities are not needed.
+        state, _, _ = wr.kinematics(y_rel, v_rel)
+        del dphi_t
         zeros4 = jnp.zeros(4)
         pose_ws = jnp.stack([y_ws, state.z, state.roll + phi_t, zeros4, psi_ws], axis=-1)
-        rate_ws = jnp.stack(
-            [vy_ws, z_rate, roll_rate + speed * dphi_t, zeros4, vpsi_ws], axis=-1
-        )
         pose = jnp.concatenate([pose_ws, q[8:].reshape(3, 5)])
-        rate = jnp.concatenate([rate_ws, v[8:].reshape(3, 5)])
 
         # Deflections of every connection point (b relative to a).
         g_a = point_jacobian(points - cog[_A])
@@ -214,7 +213,7 @@ class Coach(eqx.Module):
         d = jnp.einsum("eij,ej->ei", g_b, pose[_B]) - jnp.einsum("eij,ej->ei", g_a, pose[_A])
 
         # Tensile forces (N) along x, y, z at each point.
-        zero8, zero4 = jnp.zeros(8), jnp.zeros(4)
+        zero4 = jnp.zeros(4)
         s_pv, s_sv, s_ld, s_yd = s[0:8], s[8:12], s[12:16], s[16:20]
         f_pv = pri.vertical_damper.force(d[_PRI, 2], s_pv)
         f_sv = sec.vertical_damper.force(d[_SEC, 2], s_sv)
@@ -231,7 +230,6 @@ class Coach(eqx.Module):
                 jnp.stack([jnp.zeros(2), f_bump, jnp.zeros(2)], -1),
             ]
         )
-        del zero8
         gen = jnp.zeros((7, 5))
         gen = gen.at[_A].add(jnp.einsum("eij,ei->ej", g_a, tension))
         gen = gen.at[_B].add(-jnp.einsum("eij,ei->ej", g_b, tension))

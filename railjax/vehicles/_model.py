@@ -4,9 +4,9 @@
 import copy
 import importlib.resources
 import pathlib
-import tomllib
 
 import equinox as eqx
+import tomllib
 
 from .._misc import check_float64
 from ..mechanics import (

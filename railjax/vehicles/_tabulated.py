@@ -19,9 +19,9 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from .. import contact as rc
 from .._custom_types import Array, Float
 from .._misc import as_param, smooth_relu
-from .. import contact as rc
 from ._wheelrail import AbstractWheelRail
 
 _WHEELS = {"s1002": rc.s1002}

@@ -117,7 +117,9 @@ def dict_to_module(cls, data: dict, classes: dict, path: str = ""):
     exclude = getattr(cls, "_toml_exclude", ())
     unknown = set(data) - set(fields)
     if unknown:
-        raise ValueError(f"{path or 'table'}: unknown field(s) {sorted(unknown)} for {cls.__name__}.")
+        raise ValueError(
+            f"{path or 'table'}: unknown field(s) {sorted(unknown)} for {cls.__name__}."
+        )
     kwargs = {}
     for k, f in fields.items():
         if k in exclude:

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 from .._custom_types import Array, Float
 from .._misc import as_param
 from ..mechanics import BumpStop
-from ._creep import AbstractSaturation, closed_form_creep, VermeulenJohnsonSaturation
+from ._creep import AbstractSaturation, VermeulenJohnsonSaturation, closed_form_creep
 
 
 class AbstractWheelRail(eqx.Module):
