@@ -25,8 +25,9 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests"))
-import railjax as rj  # noqa: E402
 from helpers import hopf_cartesian, subcritical_cycle, subcritical_params  # noqa: E402
+
+import railjax as rj  # noqa: E402
 
 
 def _mu(p):

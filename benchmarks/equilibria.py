@@ -25,7 +25,6 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests"))
-import railjax as rj  # noqa: E402
 from helpers import (  # noqa: E402
     bratu_field,
     fold_field,
@@ -34,6 +33,8 @@ from helpers import (  # noqa: E402
     subcritical_params,
     supercritical_params,
 )
+
+import railjax as rj  # noqa: E402
 
 
 def _mu(p):

@@ -2,9 +2,9 @@
 
 import jax.numpy as jnp
 import pytest
+from helpers import fold_field
 
 import railjax as rj
-from helpers import fold_field
 
 
 def lens(p):

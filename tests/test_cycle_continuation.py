@@ -4,8 +4,6 @@ import diffrax as dfx
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
-import railjax as rj
 from helpers import (
     hopf_cartesian,
     roessler_field,
@@ -17,6 +15,8 @@ from helpers import (
     supercritical_cycle,
     supercritical_params,
 )
+
+import railjax as rj
 
 
 def mu_lens(p):

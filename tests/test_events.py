@@ -4,9 +4,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import hopf_cartesian, subcritical_params, supercritical_params
 
 import railjax as rj
-from helpers import hopf_cartesian, subcritical_params, supercritical_params
 
 
 def mu_lens(p):

@@ -4,8 +4,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
-import railjax as rj
 from helpers import (
     BRATU_FOLD,
     bratu_field,
@@ -14,6 +12,8 @@ from helpers import (
     pitchfork_field,
     transcritical_field,
 )
+
+import railjax as rj
 
 
 def mu_lens(p):

@@ -232,7 +232,10 @@ def _finalize(problem: CycleProblem, alg: PALC, raw: RawBranch, events, locate_n
                     found.append(kind)
         for kind in found:
             sp = _locate_one(problem, alg, raw, i, kind, locate_newton, n, p_span, max_steps)
-            if sp is not None:
+            # A branch that doubles back over itself meets the same point again: keep one.
+            if sp is not None and not any(
+                    o.kind == sp.kind and abs(o.p - sp.p) <= 1e-7 * (1 + abs(sp.p))
+                    and np.allclose(o.y0, sp.y0, atol=1e-6) for o in special):
                 special.append(sp)
     return n_unst, tuple(special)
 

@@ -1,3 +1,4 @@
 """Parameter sweeps: vmap, chunking, sharding, checkpoints."""
 
-from ._sweep import SweepResult as SweepResult, sweep as sweep
+from ._sweep import SweepResult as SweepResult
+from ._sweep import sweep as sweep

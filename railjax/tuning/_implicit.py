@@ -39,6 +39,13 @@ def implicit_root(residual, z0, params, *, newton=None, max_steps: int = 40, par
     vmapped sweep is flagged, not silently wrong.
     """
     newton = optx.Newton(rtol=1e-11, atol=1e-11) if newton is None else newton
+    # Python floats (e.g. from `eqx.tree_at(..., 1.2e6)`) become float arrays, so that they
+    # are differentiable parameters and not static values.
+    params = jax.tree_util.tree_map(
+        lambda x: jnp.asarray(x, dtype=float) if isinstance(x, float) else x, params)
+    if params0 is not None:
+        params0 = jax.tree_util.tree_map(
+            lambda x: jnp.asarray(x, dtype=float) if isinstance(x, float) else x, params0)
     dyn, static = eqx.partition(params, eqx.is_inexact_array)
     if params0 is not None and homotopy_steps > 0:
         dyn0, _ = eqx.partition(params0, eqx.is_inexact_array)
