@@ -152,7 +152,7 @@ def markdown(results):
     mono = st.get("monodromy")
     if mono and mono.get("rows"):
         lines += ["## Monodromy accuracy (jacfwd through the solve vs forward differences)", "",
-                  f"Source: {mono.get('source')}; plot: `benchmarks/results/monodromy_accuracy.png`.",
+                  f"Source: {mono.get('source')}; plot: `{mono.get('plot', 'benchmarks/results/monodromy_accuracy.png')}`.",
                   "", "| solver | TOL | jacfwd rel. err | finite differences rel. err |",
                   "|---|---|---|---|"]
         for r in mono["rows"]:
@@ -181,3 +181,39 @@ def markdown(results):
 
 
 __all__ = ["markdown", "one_line", "np"]
+
+
+def readme_section(results):
+    """The short section for benchmarks/README.md: one summary table, and the targets."""
+    env = results["environment"]
+    m = env["machine"]
+    tools = results["tools"]
+    lines = [
+        "## `compare/`: railjax against AUTO-07p (bifpy), jaxcont and a scipy baseline",
+        "",
+        "`python benchmarks/compare/run.py` (setup: `benchmarks/compare/README.md`; peers via",
+        "`pip install -e \".[compare]\"` after `apt-get install gfortran make`). Full tables:",
+        "`benchmarks/results/compare.md` / `compare.json`.",
+        "",
+        f"Run of {env['date_utc']} on {m.get('cpu')} ({m.get('cores')} cores, shared: load "
+        f"average {round(m.get('load_average_start', [0])[0], 1)} at the start), total "
+        f"{fmt(env.get('total_s'))} s:",
+        "",
+        "| problem | tool | Hopf err | fold err | lead mult err | fast mult err | points | "
+        "first call, s | warm, s |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, entry in results["problems"].items():
+        for key, t in tools.items():
+            rec = entry["runs"].get(key, {})
+            if "skipped" in rec:
+                lines.append(f"| {name} | {t['name']} | skipped: {rec['skipped']} ||||||| ")
+                continue
+            fast = fmt(rec.get("fast_mult_err")) if name == "stiff" else ""
+            lead = rec.get("mult_err") if name != "w1" else None
+            warm = fmt(rec.get("warm_median_s")) + (" (=first)" if rec.get("warm_is_first") else "")
+            lines.append(f"| {name} | {t['name']} | {fmt(rec.get('hopf_err'))} | "
+                         f"{fmt(rec.get('fold_err'))} | {fmt(lead)} | {fast} | "
+                         f"{fmt(rec.get('n_points'))} | {fmt(rec.get('first_s'))} | {warm} |")
+    lines += ["", "Targets (issue 8):", "", targets(results), ""]
+    return "\n".join(lines) + "\n"

@@ -237,7 +237,7 @@ def main(argv=None):
         try:
             mono = studies.monodromy_study(run_script=not args.reuse_monodromy)
             if mono.get("source", "").startswith("compact"):
-                studies.plot_monodromy(mono, RESULTS / "monodromy_accuracy_compare.png")
+                studies.plot_monodromy(mono, RESULTS / "compare.monodromy.png")
             results["studies"]["monodromy"] = mono
         except Exception as e:
             results["studies"]["monodromy"] = {"error": f"{type(e).__name__}: {e}"}

@@ -33,19 +33,35 @@ RESULTS = BENCH / "results"
 
 
 def monodromy_study(run_script=True):
+    """Run benchmarks/monodromy_accuracy.py's `main()` with its output redirected to a
+    temporary folder (its own results files belong to that script), and keep copies as
+    benchmarks/results/compare.monodromy.{json,png}."""
+    import shutil
+    import tempfile
+
     path = BENCH / "monodromy_accuracy.py"
-    if path.exists():
-        if run_script:
-            spec = importlib.util.spec_from_file_location("monodromy_accuracy", path)
-            mod = importlib.util.module_from_spec(spec)
-            spec.loader.exec_module(mod)
-            mod.main()
+    if not path.exists():
+        return _compact_monodromy()
+    if not run_script:
         js = RESULTS / "monodromy_accuracy.json"
         data = json.loads(js.read_text()) if js.exists() else {"rows": []}
-        data["source"] = ("benchmarks/monodromy_accuracy.py (run now)" if run_script else
-                          "benchmarks/results/monodromy_accuracy.json (previous run, reused)")
+        data["source"] = "benchmarks/results/monodromy_accuracy.json (previous run, reused)"
+        data["plot"] = "benchmarks/results/monodromy_accuracy.png"
         return data
-    return _compact_monodromy()
+    spec = importlib.util.spec_from_file_location("monodromy_accuracy", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    with tempfile.TemporaryDirectory() as tmp:
+        mod.RESULTS = pathlib.Path(tmp)
+        mod.main()
+        data = json.loads((pathlib.Path(tmp) / "monodromy_accuracy.json").read_text())
+        png = pathlib.Path(tmp) / "monodromy_accuracy.png"
+        if png.exists():
+            shutil.copy(png, RESULTS / "compare.monodromy.png")
+    (RESULTS / "compare.monodromy.json").write_text(json.dumps(data, indent=1))
+    data["source"] = "benchmarks/monodromy_accuracy.py, run now"
+    data["plot"] = "benchmarks/results/compare.monodromy.png"
+    return data
 
 
 def _compact_monodromy():
@@ -74,7 +90,8 @@ def _compact_monodromy():
         rows.append({"solver": "Tsit5", "tol": tol,
                      "jacfwd": float(np.max(np.abs(m_ad - m_exact)) / scale),
                      "finite_diff": float(np.max(np.abs(m_fd - m_exact)) / scale)})
-    return {"source": "compact fallback (benchmarks/compare/studies.py)", "rows": rows}
+    return {"source": "compact fallback (benchmarks/compare/studies.py)", "rows": rows,
+            "plot": "benchmarks/results/compare.monodromy.png"}
 
 
 # -- vmap scaling ----------------------------------------------------------------------------
