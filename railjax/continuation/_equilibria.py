@@ -50,7 +50,7 @@ def _sign_change(a, b):
 
 
 def _locate_all(problem: EquilibriumProblem, alg: PALC, raw: RawBranch, max_special: int,
-                events: tuple) -> SpecialPoints:
+                events: tuple, lyapunov: bool = True) -> SpecialPoints:
     """Detect sign changes of the test functions along `raw` and locate each special point."""
     n = raw.u.shape[1]
     npts = raw.u.shape[0]
@@ -108,7 +108,10 @@ def _locate_all(problem: EquilibriumProblem, alg: PALC, raw: RawBranch, max_spec
         omega = loc.extra[0]
         q = loc.extra[1:n + 1] + 1j * loc.extra[n + 1:]
         q = q / jnp.linalg.norm(q)
-        l1 = first_lyapunov(problem, loc.u, loc.p, omega, q)
+        if lyapunov:
+            l1 = first_lyapunov(problem, loc.u, loc.p, omega, q)
+        else:
+            l1 = jnp.full((), jnp.nan)
         return loc.p, loc.u, omega, q, l1, loc.converged, loc.precision
 
     locators = {FOLD: do_fold, HOPF: do_hopf, BRANCH_POINT: do_bp}
@@ -141,11 +144,12 @@ def _locate_all(problem: EquilibriumProblem, alg: PALC, raw: RawBranch, max_spec
     )
 
 
-def _finalize(problem, alg, raw: RawBranch, max_special: int, events: tuple):
+def _finalize(problem, alg, raw: RawBranch, max_special: int, events: tuple,
+              lyapunov: bool = True):
     ev = raw.observed["eigenvalues"]
     n_unst, _ = _unstable_counts(ev)
     valid = jnp.arange(raw.u.shape[0]) < raw.num_points
-    special = _locate_all(problem, alg, raw, max_special, events)
+    special = _locate_all(problem, alg, raw, max_special, events, lyapunov)
     return EquilibriumBranch(
         p=raw.p,
         y=raw.u,
@@ -224,6 +228,7 @@ def continue_equilibria(
     progress: bool = False,
     throw: bool = False,
     checkpoint=None,
+    lyapunov: bool = True,
 ) -> EquilibriumBranch:
     """Follow a branch of equilibria of `y' = f(t, y, params)` in the parameter `where(params)`.
 
@@ -252,6 +257,9 @@ def continue_equilibria(
     - `throw`: raise `RuntimeError` if the run ended abnormally (minimum step, NaN).
     - `checkpoint`: a path; the run saves itself there after every point and resumes from
       it when restarted (see `continuation`).
+    - `lyapunov`: compute first Lyapunov coefficients at Hopf points. They need third
+      derivatives of `f`, whose compilation can take minutes for large models or tabulated
+      contact; `False` leaves them NaN.
 
     **Returns:** an `EquilibriumBranch`.
 
@@ -271,7 +279,7 @@ def continue_equilibria(
             f"no equilibrium found near y0 at {float(p0)!r}: Newton did not converge "
             f"(|f(y0)|_max = {res:.3g}); start closer to an equilibrium"
         )
-    branch = _finalize_jit(problem, alg, raw, max_special, tuple(events))
+    branch = _finalize_jit(problem, alg, raw, max_special, tuple(events), lyapunov)
     k = int(branch.num_points)
     branch = _trim(branch, k)
     if throw and branch.result in (RESULTS.min_step_reached, RESULTS.nonfinite):
@@ -302,6 +310,7 @@ def continue_equilibria_scan(
     algorithm: PALC | None = None,
     events=("fold", "hopf", "branch_point"),
     max_special: int = 4,
+    lyapunov: bool = True,
 ) -> EquilibriumBranch:
     """The traced twin of `continue_equilibria`, for `jax.jit` and `jax.vmap`.
 
@@ -317,4 +326,4 @@ def continue_equilibria_scan(
         problem, alg, y0, p0, p_span=jnp.asarray(p_span, dtype=float), max_steps=max_steps,
         direction=direction,
     )
-    return _finalize(problem, alg, raw, max_special, tuple(events))
+    return _finalize(problem, alg, raw, max_special, tuple(events), lyapunov)

@@ -270,6 +270,7 @@ def critical_speeds(
     max_steps_equilibria: int = 200,
     max_steps_cycles: int = 150,
     progress: bool = False,
+    lyapunov: bool = False,
 ) -> CriticalSpeeds:
     """Linear and nonlinear critical speed of a model on straight track, by continuation.
 
@@ -289,6 +290,10 @@ def critical_speeds(
     - `amplitude`: amplitude of the first cycle off the Hopf point (see `continue_cycles`).
     - `max_steps_equilibria`, `max_steps_cycles`: step budgets.
     - `progress`: progress bars.
+    - `lyapunov`: also compute the first Lyapunov coefficient (third derivatives of the
+      model: minutes of compilation for tabulated contact or the coach, and not meaningful
+      for creep laws with `|creepage|` terms). The Hopf type is read off the cycle branch
+      either way.
 
     **Returns:** a `CriticalSpeeds`.
     """
@@ -305,7 +310,8 @@ def critical_speeds(
     t0 = time.perf_counter()
     eq = continue_equilibria(f, model.y0(), params, where, p_span=(v_lo, v_hi),
                              ds=span / 100, ds_max=span / 10,
-                             max_steps=max_steps_equilibria, progress=progress)
+                             max_steps=max_steps_equilibria, progress=progress,
+                             lyapunov=lyapunov)
     t_eq = time.perf_counter() - t0
     hopfs = sorted(eq.hopf_points(), key=lambda h: h.p)
     diagnostics = {
