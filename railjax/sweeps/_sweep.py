@@ -21,6 +21,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from .._misc import check_float64
+from ..continuation._problem import StableLens
 
 
 @dataclasses.dataclass(frozen=True)
@@ -62,6 +63,13 @@ def _set_all(params, lenses, x):
     return params
 
 
+@eqx.filter_jit
+def _batched(fn, lenses, params, x):
+    # Module-level and keyed on (fn, lenses, shapes): a second sweep with the same function
+    # reuses the compiled chunk.
+    return jax.vmap(lambda xi: fn(_set_all(params, lenses, xi)))(x)
+
+
 def sweep(fn, params, where, values, *, names=None, batch_size: int = 64,
           shard: bool = True, progress: bool = False, checkpoint=None) -> SweepResult:
     """Evaluate `fn(params)` over a grid of parameter values.
@@ -101,7 +109,7 @@ def sweep(fn, params, where, values, *, names=None, batch_size: int = 64,
     batch = int(np.ceil(min(batch_size, n_points) / n_dev) * n_dev)
     n_chunks = int(np.ceil(n_points / batch))
 
-    batched = jax.jit(jax.vmap(lambda x: fn(_set_all(params, lenses, x))))
+    lenses = tuple(StableLens(lens) for lens in lenses)
     sharding = None
     if n_dev > 1:
         mesh = Mesh(np.array(devices), ("batch",))
@@ -136,7 +144,8 @@ def sweep(fn, params, where, values, *, names=None, batch_size: int = 64,
         if sharding is not None:
             xj = jax.device_put(xj, sharding)
         try:
-            out = jax.tree_util.tree_leaves(jax.block_until_ready(batched(xj)))
+            out = jax.tree_util.tree_leaves(
+                jax.block_until_ready(_batched(fn, lenses, params, xj)))
             good = np.ones(batch, dtype=bool)
             for i, leaf in enumerate(out):
                 leaf = np.asarray(leaf)
