@@ -47,7 +47,7 @@ def main():
     args = ap.parse_args()
     model = rj.vehicles.load("bogie")
     t0 = time.perf_counter()
-    cs = rj.critical_speeds(model, v_range=(20.0, 120.0))
+    cs = rj.critical_speeds(model, v_range=(20.0, 120.0), cycles=args.grid_nlin > 0)
     t_cs = time.perf_counter() - t0
     print(f"critical_speeds: v_lin={cs.v_lin:.4f} v_nlin={cs.v_nlin:.4f} m/s ({t_cs:.1f} s)")
     p0 = model.params
@@ -102,7 +102,7 @@ def main():
             "range": [float(np.nanmin(res.outputs)), float(np.nanmax(res.outputs))],
         }
         print(name, json.dumps(out[name]))
-    path = pathlib.Path(__file__).parent / "results" / "sweeps.json"
+    path = pathlib.Path(__file__).parent / "results" / f"sweeps_{args.grid}x{args.grid_nlin}.json"
     path.write_text(json.dumps(out, indent=2))
     print(f"wrote {path}")
 
