@@ -33,6 +33,59 @@ def _crossing_pair(ev):
     return ev[k].real, k
 
 
+def _hopf_crossings(ev, n_cplx):
+    """Which complex pair crosses the imaginary axis in which step: a mask `(k - 1, n)`.
+
+    Each eigenvalue with `Im > 0` at point `i + 1` is matched to the nearest eigenvalue with
+    `Im > 0` at point `i`; the pair crosses in step `i` when the signs of the two real parts
+    differ (the threshold of `_unstable_counts`). Two pairs crossing in the same step give
+    two entries. A step where the count of unstable complex eigenvalues changes but no
+    matched pair crosses (a pair that turned complex in the right half-plane, or a matching
+    confused by a long step) keeps the old rule: one entry, the pair nearest the axis.
+    """
+    a, b = ev[:-1], ev[1:]  # (k - 1, n)
+
+    def upper(x):
+        return x.imag > _COMPLEX_TOL * (1.0 + jnp.abs(x))
+
+    dist = jnp.abs(b[:, :, None] - a[:, None, :])  # (k - 1, n at i + 1, n at i)
+    dist = jnp.where(upper(a)[:, None, :], dist, jnp.inf)
+    partner = jnp.argmin(dist, axis=-1)
+    a_match = jnp.take_along_axis(a, partner, axis=-1)
+
+    def positive(x):
+        return x.real > 1e-12 * (1.0 + jnp.abs(x))
+
+    cross = upper(b) & upper(a_match) & (positive(a_match) != positive(b))
+    fallback = (n_cplx[:-1] != n_cplx[1:]) & ~jnp.any(cross, axis=-1)
+    _, k_near = jax.vmap(_crossing_pair)(b)
+    cross = cross | (fallback[:, None] & (jnp.arange(ev.shape[1])[None, :] == k_near[:, None]))
+    return cross, partner
+
+
+def _duplicates(p, u, omega, usable, p_rtol=1e-8, omega_rtol=1e-6, u_rtol=1e-6):
+    """`dup[j]`: slot `j` repeats an earlier usable slot (same `p`, `omega` and `u`).
+
+    Two candidates of one step can converge to the same Hopf point (two entries for one pair,
+    or a pair counted once by the matching and once by the fallback), and a branch that comes
+    back (an isola, a doubled-back path) meets the same point again. A Hopf point is the same
+    when `p` agrees to `p_rtol`, `omega` to `omega_rtol` and the equilibrium `u` to `u_rtol`
+    (relative, max-norm); the eigenvector is not compared because at a semisimple double pair
+    (two identical uncoupled modes) it is not unique. Different modes that cross at nearby
+    or even equal speeds have different `omega` and stay separate.
+    """
+    s = p.shape[0]
+
+    def close(x, y, rtol):
+        return jnp.abs(x - y) <= rtol * jnp.maximum(1.0, jnp.maximum(jnp.abs(x), jnp.abs(y)))
+
+    same = (close(p[:, None], p[None, :], p_rtol)
+            & close(omega[:, None], omega[None, :], omega_rtol)
+            & jnp.all(close(u[:, None, :], u[None, :, :], u_rtol), axis=-1))
+    earlier = jnp.arange(s)[None, :] < jnp.arange(s)[:, None]  # [j, k]: k before j
+    return jnp.any(same & earlier & usable[None, :], axis=-1) & usable
+
+
 def _first_indices(mask, size):
     (idx,) = jnp.nonzero(mask, size=size, fill_value=-1)
     return idx
@@ -59,9 +112,12 @@ def _locate_all(problem: EquilibriumProblem, alg: PALC, raw: RawBranch, max_spec
     tau_p, det = raw.tests[:, 0], raw.tests[:, 1]
     ev = raw.observed["eigenvalues"]
     _, n_cplx = _unstable_counts(ev)
+    # Hopf candidates are (step, eigenvalue) pairs, flattened: two pairs crossing in one
+    # step are two candidates.
+    hopf_cross, partner = _hopf_crossings(ev, n_cplx)
     masks = {
         FOLD: pair & _sign_change(tau_p[:-1], tau_p[1:]),
-        HOPF: pair & (n_cplx[:-1] != n_cplx[1:]),
+        HOPF: (pair[:, None] & hopf_cross).reshape(-1),
         BRANCH_POINT: pair & _sign_change(det[:-1], det[1:]),
     }
     names = {FOLD: "fold", HOPF: "hopf", BRANCH_POINT: "branch_point"}
@@ -97,13 +153,19 @@ def _locate_all(problem: EquilibriumProblem, alg: PALC, raw: RawBranch, max_spec
         nan = jnp.full((), jnp.nan)
         return loc.p, loc.u, nan, loc.extra + 0j, nan, loc.converged, loc.precision
 
-    def do_hopf(i0):
-        re0, _ = _crossing_pair(ev[i0])
-        re1, _ = _crossing_pair(ev[i0 + 1])
-        u0, p0 = _interp(raw, i0, re0 / (re0 - re1))
+    def do_hopf(flat):
+        # The pair that crossed: eigenvalue j at point i0 + 1 and its partner at i0.
+        i0, j = flat // n, flat % n
+        lam1 = ev[i0 + 1, j]
+        lam0 = ev[i0, partner[i0, j]]
+        t = lam0.real / (lam0.real - lam1.real)
+        u0, p0 = _interp(raw, i0, t)
+        lam_t = lam0 + jnp.clip(jnp.where(jnp.isfinite(t), t, 0.5), 0.0, 1.0) * (lam1 - lam0)
         a = alg.jacobian(problem, u0, p0)[:, :n]
         lam, vecs = jnp.linalg.eig(a)
-        _, k = _crossing_pair(lam)
+        # At the guess, the eigenvalue of that pair: nearest the interpolated one (Im > 0).
+        upper = lam.imag > _COMPLEX_TOL * (1.0 + jnp.abs(lam))
+        k = jnp.argmin(jnp.where(upper, jnp.abs(lam - 1j * lam_t.imag), jnp.inf))
         loc = locate_hopf(problem, u0, p0, lam[k].imag, vecs[:, k])
         omega = loc.extra[0]
         q = loc.extra[1:n + 1] + 1j * loc.extra[n + 1:]
@@ -125,6 +187,12 @@ def _locate_all(problem: EquilibriumProblem, alg: PALC, raw: RawBranch, max_spec
             return jax.lax.cond(ok, fn, lambda j: nan_slot(kind, j), i_safe)
 
         res = jax.lax.map(one, (idx, valid))
+        if kind == HOPF:
+            # One entry per distinct Hopf point (see `_duplicates`); the branch index is
+            # the step's first point.
+            p_h, u_h, om_h, conv_h = res[0], res[1], res[2], res[5]
+            valid = valid & ~_duplicates(p_h, u_h, om_h, valid & conv_h)
+            idx = jnp.where(idx >= 0, idx // n, idx)
         out.append((kind, idx, valid, res))
 
     def cat(k):
