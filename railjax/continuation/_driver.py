@@ -49,6 +49,15 @@ def _empty_buffers(state: ContinuationState, size: int):
     return jax.tree_util.tree_map(buf, _record(state))
 
 
+def _empty_host_buffers(state: ContinuationState, size: int):
+    def buf(x):
+        x = np.asarray(x)
+        fill = np.nan if np.issubdtype(x.dtype, np.inexact) else -1
+        return np.full((size,) + x.shape, fill, dtype=x.dtype)
+
+    return jax.tree_util.tree_map(buf, _record(state))
+
+
 def _write(buffers, index, state):
     # Out-of-range indices are dropped, which is how a rejected step writes nothing.
     return jax.tree_util.tree_map(
@@ -62,8 +71,8 @@ def _raw(buffers, num_points, num_steps, result) -> RawBranch:
 
 
 @eqx.filter_jit
-def _init(problem, alg: PALC, u0, p0, direction, tangent):
-    return alg.init(problem, u0, p0, direction, tangent)
+def _start(problem, alg: PALC, u0, p0, direction, tangent):
+    return alg.start(problem, u0, p0, direction, tangent)
 
 
 @eqx.filter_jit
@@ -119,9 +128,10 @@ def continuation(
     """
     dtype = jnp.asarray(u0).dtype
     p_span = jnp.asarray(p_span, dtype=dtype)
-    state = _init(problem, alg, u0, p0, jnp.asarray(direction, dtype=dtype), tangent)
+    # The first `_step` corrects the start: one compiled program for the whole run.
+    state = _start(problem, alg, u0, p0, np.asarray(direction, dtype=dtype), tangent)
     size = max_steps + 1
-    records = [jax.tree_util.tree_map(np.asarray, _record(state))] if bool(state.accepted) else []
+    records = []
     if checkpoint is not None:
         state, records = _resume(checkpoint, state, records)
     result = state.result
@@ -150,7 +160,7 @@ def continuation(
         if bar is not None:
             bar.close()
     num_points = len(records)
-    template = jax.tree_util.tree_map(np.asarray, _empty_buffers(state, size))
+    template = _empty_host_buffers(state, size)
     if num_points:
         stacked = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *records)
         buffers = jax.tree_util.tree_map(
@@ -178,10 +188,9 @@ def continuation_scan(
     """
     dtype = jnp.asarray(u0).dtype
     p_span = jnp.asarray(p_span, dtype=dtype)
-    state = alg.init(problem, u0, p0, jnp.asarray(direction, dtype=dtype))
+    state = alg.start(problem, u0, p0, jnp.asarray(direction, dtype=dtype))
     buffers = _empty_buffers(state, max_steps + 1)
-    buffers = _write(buffers, jnp.where(state.accepted, 0, max_steps + 1), state)
-    n0 = jnp.where(state.accepted, 1, 0)
+    n0 = jnp.zeros((), jnp.int32)
 
     def cond(carry):
         state, _, _ = carry
@@ -197,7 +206,7 @@ def continuation_scan(
     return _raw(buffers, n, state.num_steps, state.result)
 
 
-_CHECKPOINT_FORMAT = 1
+_CHECKPOINT_FORMAT = 2
 
 
 def _save_checkpoint(path, state: ContinuationState, records) -> None:

@@ -58,14 +58,14 @@ def locate_hopf(problem: AbstractContinuationProblem, u0, p0, omega0, q0, *,
     qr0, qi0 = q0.real, q0.imag
     c = qr0 / jnp.dot(qr0, qr0)
 
-    def fn(z, args):
+    def fn(z):
         u, p, om = z[:m], z[m], z[m + 1]
         qr, qi = z[m + 2:2 * m + 2], z[2 * m + 2:]
-        aqr = _jvp_u(problem, u, p, qr)
+        g, aqr = jax.jvp(lambda uu: problem.residual(uu, p), (u,), (qr,))
         aqi = _jvp_u(problem, u, p, qi)
         return jnp.concatenate(
             [
-                problem.residual(u, p),
+                g,
                 aqr + om * qi,
                 aqi - om * qr,
                 (jnp.dot(c, qr) - 1.0)[None],

@@ -19,6 +19,8 @@ import jax.numpy as jnp
 import optimistix as optx
 
 from .._custom_types import Array
+from ._newton import newton as _newton
+from ._newton import value_and_jacfwd
 from ._problem import AbstractContinuationProblem
 
 
@@ -32,21 +34,18 @@ class Located(eqx.Module):
     precision: Array  # max-norm of the extended residual at the solution
 
 
-def _solve(fn, z0, newton: optx.AbstractRootFinder, max_steps: int):
-    sol = optx.root_find(fn, newton, z0, max_steps=max_steps, throw=False)
-    res = jnp.max(jnp.abs(fn(sol.value, None)))
-    ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(sol.value))
+def _solve(fn, z0, newton: optx.Newton, max_steps: int):
+    # railjax's Newton (one derivative pass per iteration, see `_newton.py`) with the
+    # tolerances of `newton`. The precision is the residual at the last linearisation point,
+    # one converged Newton step before the solution: an upper bound.
+    sol = _newton(fn, z0, rtol=newton.rtol, atol=newton.atol, max_steps=max_steps)
+    res = jnp.max(jnp.abs(sol.f))
+    ok = sol.converged & jnp.all(jnp.isfinite(sol.value))
     return sol.value, ok, res
 
 
 def _jvp_u(problem, u, p, v):
     return jax.jvp(lambda uu: problem.residual(uu, p), (u,), (v,))[1]
-
-
-def _vjp_u(problem, u, p, w):
-    # `G_u^T w` through a dense forward-mode Jacobian: shooting residuals integrate with
-    # diffrax's ForwardMode adjoint, which refuses reverse mode, and systems here are small.
-    return jax.jacfwd(lambda uu: problem.residual(uu, p))(u).T @ w
 
 
 def locate_fold(problem: AbstractContinuationProblem, u0, p0, v0, *,
@@ -55,11 +54,11 @@ def locate_fold(problem: AbstractContinuationProblem, u0, p0, v0, *,
     m = u0.shape[0]
     c = v0 / jnp.dot(v0, v0)
 
-    def fn(z, args):
+    def fn(z):
         u, p, v = z[:m], z[m], z[m + 1:]
-        return jnp.concatenate(
-            [problem.residual(u, p), _jvp_u(problem, u, p, v), (jnp.dot(c, v) - 1.0)[None]]
-        )
+        # `G` and `G_u v` from one forward pass (one ODE solve for a shooting residual).
+        g, g_u_v = jax.jvp(lambda uu: problem.residual(uu, p), (u,), (v,))
+        return jnp.concatenate([g, g_u_v, (jnp.dot(c, v) - 1.0)[None]])
 
     z0 = jnp.concatenate([u0, p0[None], v0 / jnp.dot(c, v0)])
     z, ok, res = _solve(fn, z0, newton, max_steps)
@@ -72,15 +71,19 @@ def locate_branch_point(problem: AbstractContinuationProblem, u0, p0, w0, *,
     """Solve Moore's branch-point system from a guess and an approximate left null vector."""
     m = u0.shape[0]
 
-    def fn(z, args):
+    def fn(z):
         u, p, w, beta = z[:m], z[m], z[m + 1:2 * m + 1], z[2 * m + 1]
-        g_p = jax.jvp(lambda pp: problem.residual(u, pp), (p,), (jnp.ones_like(p),))[1]
+        # `G` and the dense `[G_u | G_p]` from one forward pass: shooting residuals integrate
+        # with diffrax's ForwardMode adjoint, which refuses reverse mode (`G_u^T w`), and the
+        # systems here are small.
+        g, jac = value_and_jacfwd(lambda zz: problem.residual(zz[:m], zz[m]),
+                                  jnp.concatenate([u, p[None]]))
         return jnp.concatenate(
             [
-                problem.residual(u, p) + beta * w,
-                _vjp_u(problem, u, p, w),
+                g + beta * w,
+                jac[:, :m].T @ w,
                 (jnp.dot(w, w) - 1.0)[None],
-                jnp.dot(g_p, w)[None],
+                jnp.dot(jac[:, m], w)[None],
             ]
         )
 

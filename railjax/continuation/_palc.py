@@ -28,6 +28,7 @@ import optimistix as optx
 
 from .._custom_types import Array, Bool, Float, Int, PyTree
 from .._results import RESULTS
+from ._newton import newton
 from ._problem import AbstractContinuationProblem
 from ._stepsize import NewtonCountStepSize
 
@@ -47,6 +48,7 @@ class ContinuationState(eqx.Module):
     num_fail: Int[Array, ""]  # consecutive failed corrections
     num_steps: Int[Array, ""]  # attempted steps
     done: Bool[Array, ""]
+    first: Bool[Array, ""]  # the start point is not corrected yet (see `PALC.start`)
     result: RESULTS
 
 
@@ -62,8 +64,10 @@ class PALC(eqx.Module):
 
     **Arguments:**
 
-    - `corrector`: an optimistix root finder for the bordered corrector system
-      (default `optx.Newton(rtol=1e-10, atol=1e-10)`).
+    - `corrector`: `optx.Newton(rtol, atol)`, whose tolerances set the corrector's Cauchy
+      termination test (default `optx.Newton(rtol=1e-10, atol=1e-10)`). The iteration itself
+      is railjax's `newton`, which evaluates the residual and its Jacobian in one forward
+      pass and hands that Jacobian on to the tangent and the observables.
     - `stepsize`: the step-length rule, e.g. `NewtonCountStepSize(ds=0.05, ds_max=0.5)`.
     - `max_newton`: corrector iterations allowed before a step counts as failed.
     - `u_scale`, `p_scale`: characteristic sizes of the state and of the parameter that define
@@ -73,16 +77,22 @@ class PALC(eqx.Module):
       predictor is rejected as a jump to another branch, and the step is shrunk.
     """
 
-    corrector: optx.AbstractRootFinder = optx.Newton(rtol=1e-10, atol=1e-10)
+    corrector: optx.Newton = optx.Newton(rtol=1e-10, atol=1e-10)
     stepsize: NewtonCountStepSize = NewtonCountStepSize()
     max_newton: int = 12
     u_scale: float = 1.0
     p_scale: float = 1.0
     max_correction: float = 1.0
+    start_tries: int = 4
 
     def __check_init__(self):
         if self.u_scale <= 0 or self.p_scale <= 0:
             raise ValueError("u_scale and p_scale must be positive")
+        if not isinstance(self.corrector, optx.Newton):
+            raise ValueError(
+                "PALC's corrector is Newton's method; pass optx.Newton(rtol=..., atol=...) "
+                f"to set its tolerances, got {type(self.corrector).__name__}"
+            )
         if self.max_newton < 1:
             raise ValueError("max_newton must be at least 1")
 
@@ -109,115 +119,115 @@ class PALC(eqx.Module):
         t = jnp.linalg.solve(a, rhs)
         return t / jnp.sqrt(jnp.sum(w * t * t))
 
-    def _point(self, problem, u, p, tau_old, w):
-        jac = self.jacobian(problem, u, p)
+    def _point(self, problem, u, p, jac, tau_old, w):
         tau = self.tangent(jac, tau_old, w)
         observed = problem.observe(u, p, jac[:, :-1])
         tests = jnp.stack([tau[-1], _bordered_det(jac, w * tau)])
-        return jac, tau, observed, tests
+        return tau, observed, tests
 
     # -- protocol ---------------------------------------------------------------------------
 
-    def init(self, problem: AbstractContinuationProblem, u0, p0, direction,
-             tangent=None) -> ContinuationState:
-        """Correct the start point and compute the first tangent.
+    def start(self, problem: AbstractContinuationProblem, u0, p0, direction,
+              tangent=None) -> ContinuationState:
+        """The state before the first correction: no work, only shapes.
 
-        Without `tangent`, `u0` is corrected at fixed `p0` and `direction` (+1 or -1, an
+        The first call of `step` on it corrects `(u0, p0)` and computes the first tangent,
+        so a run compiles one program (the step) rather than two. Without `tangent`, `u0` is
+        corrected at fixed `p0` (the hyperplane `p = p0`) and `direction` (+1 or -1, an
         array) orients the first tangent towards increasing or decreasing `p`. With a
         `tangent` `t` (shape `(m + 1,)`, e.g. the amplitude direction at a Hopf point), the
         correction runs on the hyperplane through `(u0, p0)` orthogonal to `t`, so `p` is free
-        to move, and the first tangent is oriented along `t`.
+        to move, and the first tangent is oriented along `t`. A correction that has not
+        converged after `max_newton` iterations is continued from its last iterate, up to
+        `start_tries` times, before the run stops with `RESULTS.newton_failed`.
         """
+        u0 = jnp.asarray(u0)
+        dtype = u0.dtype
         m = u0.shape[0]
-        w = self.weights(m, u0.dtype)
+        p0 = jnp.asarray(p0, dtype=dtype)
+        w = self.weights(m, dtype)
         if tangent is None:
-
-            def fixed_p(u, args):
-                return problem.residual(u, p0)
-
-            sol = optx.root_find(
-                fixed_p, self.corrector, u0, max_steps=4 * self.max_newton, throw=False
-            )
-            u, p0 = sol.value, p0
-            # A reference direction along +-p; the bordered solve gives the tangent.
-            ref = jnp.zeros((m + 1,), u.dtype).at[m].set(direction / w[m])
+            ref = jnp.zeros((m + 1,), dtype).at[m].set(jnp.asarray(direction, dtype) / w[m])
         else:
-            z0 = jnp.concatenate([u0, p0[None]])
-            wt = w * tangent
-
-            def on_plane(zz, args):
-                arc = jnp.dot(wt, zz - z0)
-                return jnp.concatenate([problem.residual(zz[:m], zz[m]), arc[None]])
-
-            sol = optx.root_find(
-                on_plane, self.corrector, z0, max_steps=4 * self.max_newton, throw=False
-            )
-            u, p0 = sol.value[:m], sol.value[m]
-            ref = tangent / jnp.sqrt(jnp.sum(w * tangent * tangent))
-        jac, tau, observed, tests = self._point(problem, u, p0, ref, w)
-        finite = jnp.all(jnp.isfinite(u)) & jnp.all(jnp.isfinite(tau))
-        ok = (sol.result == optx.RESULTS.successful) & finite
-        state = ContinuationState(
-            u=u,
+            ref = jnp.asarray(tangent, dtype)
+        tau = ref / jnp.sqrt(jnp.sum(w * ref * ref))
+        jac = jnp.zeros((m, m + 1), dtype)
+        shapes = jax.eval_shape(problem.observe, u0, p0, jac[:, :-1])
+        observed = jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
+        i32 = jnp.int32
+        return ContinuationState(
+            u=u0,
             p=p0,
             tau=tau,
-            ds=jnp.asarray(self.stepsize.ds, dtype=u.dtype),
+            ds=jnp.zeros((), dtype),
             jac=jac,
             observed=observed,
-            tests=tests,
-            num_newton=jnp.asarray(sol.stats["num_steps"]),
-            accepted=ok,
-            num_fail=jnp.asarray(0),
-            num_steps=jnp.asarray(0),
-            done=~ok,
-            result=RESULTS.where(ok, RESULTS.successful, RESULTS.newton_failed),
+            tests=jnp.zeros((2,), dtype),
+            num_newton=jnp.zeros((), i32),
+            accepted=jnp.asarray(False),
+            num_fail=jnp.zeros((), i32),
+            num_steps=jnp.zeros((), i32),
+            done=jnp.asarray(False),
+            first=jnp.asarray(True),
+            result=RESULTS.successful,
         )
-        return state
 
     def step(self, problem: AbstractContinuationProblem, state: ContinuationState,
              p_span: Array, max_steps: int) -> ContinuationState:
-        """One predictor-corrector step; never raises. A failed correction halves `ds`."""
+        """One predictor-corrector step; never raises. A failed correction halves `ds`.
+
+        On a state from `start` (`state.first`), the step corrects the start point instead
+        (`ds = 0`, the hyperplane through it orthogonal to `state.tau`) and counts no step.
+        """
         m = state.u.shape[0]
-        w = self.weights(m, state.u.dtype)
+        dtype = state.u.dtype
+        first = state.first
+        w = self.weights(m, dtype)
         z = jnp.concatenate([state.u, state.p[None]])
         z_pred = z + state.ds * state.tau
         wtau = w * state.tau
 
-        def corrector_system(zz, args):
+        def corrector_system(zz):
             arc = jnp.dot(wtau, zz - z_pred)
             return jnp.concatenate([problem.residual(zz[:m], zz[m]), arc[None]])
 
-        sol = optx.root_find(
-            corrector_system, self.corrector, z_pred, max_steps=self.max_newton, throw=False
-        )
+        sol = newton(corrector_system, z_pred, rtol=self.corrector.rtol,
+                     atol=self.corrector.atol, max_steps=self.max_newton)
         z_new = sol.value
-        n_iter = sol.stats["num_steps"]
+        n_iter = sol.num_steps
+        # `[G_u | G_p]` from Newton's last linearisation, one converged step from `z_new`.
+        jac = sol.jac[:m]
+        finite_z = jnp.all(jnp.isfinite(z_new))
         dist = jnp.sqrt(jnp.sum(w * (z_new - z_pred) ** 2))
         ok = (
-            (sol.result == optx.RESULTS.successful)
-            & jnp.all(jnp.isfinite(z_new))
-            & (dist <= self.max_correction * jnp.abs(state.ds) + 1e-12)
+            sol.converged
+            & finite_z
+            & (first | (dist <= self.max_correction * jnp.abs(state.ds) + 1e-12))
         )
         u_new, p_new = z_new[:m], z_new[m]
         # Evaluate the new point's Jacobian, tangent and spectrum; discarded if not ok.
         u_eval = jnp.where(ok, u_new, state.u)
         p_eval = jnp.where(ok, p_new, state.p)
-        jac, tau, observed, tests = self._point(problem, u_eval, p_eval, state.tau, w)
+        tau, observed, tests = self._point(problem, u_eval, p_eval, jac, state.tau, w)
         ok = ok & jnp.all(jnp.isfinite(tau)) & jnp.all(jnp.isfinite(jac))
 
         def pick(new, old):
             return jax.tree_util.tree_map(lambda a, b: jnp.where(ok, a, b), new, old)
 
-        ds_next = self.stepsize.adapt(state.ds, ok, n_iter)
-        num_steps = state.num_steps + 1
+        num_fail = jnp.where(ok, 0, state.num_fail + 1).astype(jnp.int32)
+        ds_first = jnp.where(ok, jnp.asarray(self.stepsize.ds, dtype), jnp.zeros((), dtype))
+        ds_next = jnp.where(first, ds_first, self.stepsize.adapt(state.ds, ok, n_iter))
+        num_steps = jnp.where(first, state.num_steps, state.num_steps + 1).astype(jnp.int32)
         p_min, p_max = p_span[0], p_span[1]
         p_out = jnp.where(ok, p_new, state.p)
         too_small = (~ok) & (jnp.abs(ds_next) < self.stepsize.ds_min)
         # Stop on leaving the span (a start just outside it, e.g. a cycle predicted off a
         # Hopf point at the boundary, is allowed to walk in first).
-        above = ok & (p_out > p_max) & (state.p <= p_max)
-        below = ok & (p_out < p_min) & (state.p >= p_min)
+        above = ok & (p_out > p_max) & (state.p <= p_max) & ~first
+        below = ok & (p_out < p_min) & (state.p >= p_min) & ~first
         exhausted = num_steps >= max_steps
+        # A start correction that has not converged goes on from its last iterate.
+        start_failed = first & ~ok & (num_fail >= self.start_tries)
         result = RESULTS.where(
             above,
             RESULTS.reached_p_max,
@@ -225,25 +235,34 @@ class PALC(eqx.Module):
                 below,
                 RESULTS.reached_p_min,
                 RESULTS.where(
-                    too_small,
-                    RESULTS.min_step_reached,
-                    RESULTS.where(exhausted, RESULTS.max_steps_reached, RESULTS.successful),
+                    first,
+                    RESULTS.where(start_failed, RESULTS.newton_failed, RESULTS.successful),
+                    RESULTS.where(
+                        too_small,
+                        RESULTS.min_step_reached,
+                        RESULTS.where(exhausted, RESULTS.max_steps_reached,
+                                      RESULTS.successful),
+                    ),
                 ),
             ),
         )
-        done = above | below | too_small | exhausted
+        done = jnp.where(first, start_failed, above | below | too_small | exhausted)
+        retry = first & ~ok & finite_z
+        u_keep = jnp.where(retry, u_new, state.u)
+        p_keep = jnp.where(retry, p_new, state.p)
         return ContinuationState(
-            u=pick(u_new, state.u),
-            p=p_out,
+            u=pick(u_new, u_keep),
+            p=jnp.where(ok, p_new, p_keep),
             tau=pick(tau, state.tau),
             ds=ds_next,
             jac=pick(jac, state.jac),
             observed=pick(observed, state.observed),
             tests=pick(tests, state.tests),
-            num_newton=jnp.asarray(n_iter),
+            num_newton=jnp.where(first, state.num_newton + n_iter, n_iter).astype(jnp.int32),
             accepted=ok,
-            num_fail=jnp.where(ok, 0, state.num_fail + 1),
+            num_fail=num_fail,
             num_steps=num_steps,
             done=done,
+            first=first & ~ok,
             result=result,
         )

@@ -32,7 +32,7 @@ from .._custom_types import Array, Lens, Params, VectorField
 from .._misc import check_finite_tree, check_float64
 from .._results import RESULTS
 from ..continuation._branch import SpecialPoint
-from ..continuation._driver import RawBranch, _init, _step, continuation
+from ..continuation._driver import RawBranch, _start, _step, continuation
 from ..continuation._hopf import hopf_transversality
 from ..continuation._locate import locate_branch_point, locate_fold
 from ..continuation._palc import PALC
@@ -95,6 +95,9 @@ class CycleBranch(eqx.Module):
         return [s for s in self.special_points if s.kind == "fold"]
 
 
+_transversality_jit = eqx.filter_jit(hopf_transversality)
+
+
 # -- starting from a Hopf point --------------------------------------------------------------
 
 
@@ -102,19 +105,19 @@ def _hopf_start(f, hopf: SpecialPoint, params, where, p_span, amplitude):
     """Predicted first cycle `(s0, T0, p_guess, section, direction)` from a Hopf point."""
     if hopf.kind != "hopf":
         raise ValueError(f"continue_cycles needs a Hopf point or a Cycle, got a {hopf.kind!r}")
-    u_star = jnp.asarray(hopf.y)
-    p_star = jnp.asarray(hopf.p)
+    u_star = np.asarray(hopf.y, dtype=float)
     omega = float(hopf.omega)
-    q = jnp.asarray(hopf.eigenvector)
-    q = q / jnp.linalg.norm(q)
+    q = np.asarray(hopf.eigenvector)
+    q = q / np.linalg.norm(q)
     eq = EquilibriumProblem(f, params, where)
-    dre = float(hopf_transversality(eq, u_star, p_star, jnp.asarray(omega), q))
+    dre = float(_transversality_jit(eq, jnp.asarray(u_star), jnp.asarray(float(hopf.p)),
+                                    jnp.asarray(omega), jnp.asarray(q)))
     l1 = float(hopf.lyapunov)
     span = float(p_span[1] - p_span[0])
     # The first cycle is kept small: the normal form is only asymptotic, and a weakly
     # nonlinear Hopf point (small |l1|, e.g. a wheelset before flange contact) would otherwise
     # predict an amplitude far beyond where higher-order terms take over.
-    cap = 1e-2 * max(1.0, float(jnp.max(jnp.abs(u_star))))
+    cap = 1e-2 * max(1.0, float(np.max(np.abs(u_star))))
     if np.isfinite(l1) and abs(l1) > 1e-12 and np.isfinite(dre) and abs(dre) > 1e-12:
         side = -np.sign(l1 * dre)  # the side of p* on which cycles exist
         if amplitude is None:
@@ -131,13 +134,13 @@ def _hopf_start(f, hopf: SpecialPoint, params, where, p_span, amplitude):
     z = np.sqrt(z2)
     # Section through the equilibrium in the component that oscillates most, crossed upwards:
     # rotate q so that Re(q_i) = 0 with d/dt Re(q_i e^{i w t}) > 0, i.e. q_i = -i |q_i|.
-    i = int(jnp.argmax(jnp.abs(q)))
-    q = q * (-1j * jnp.abs(q[i]) / q[i])
+    i = int(np.argmax(np.abs(q)))
+    q = q * (-1j * np.abs(q[i]) / q[i])
     s0 = u_star + 2.0 * z * q.real
     section = PoincareSection(index=i, value=float(u_star[i]), direction=1)
     # At the Hopf point the cycle family is vertical in p: its tangent is the amplitude
     # direction in s, with no change in T or p to first order.
-    tangent = jnp.concatenate([2.0 * q.real, jnp.zeros((2,), dtype=float)])
+    tangent = np.concatenate([2.0 * q.real, np.zeros((2,))])
     return s0, 2 * np.pi / omega, p_guess, section, int(side), tangent
 
 
@@ -205,16 +208,24 @@ def _secant_locate(problem, raw, i, test, newton, max_iter=30):
     return p_c, np.asarray(u_c), mult, ok, step
 
 
+def _nontrivial(mu):
+    """NumPy twin of `nontrivial_multipliers`: all but the multiplier closest to 1."""
+    mu = np.asarray(mu)
+    if not np.all(np.isfinite(mu)):
+        return mu
+    return np.delete(mu, int(np.argmin(np.abs(mu - 1.0))))
+
+
 # -- the driver ------------------------------------------------------------------------------
 
 
 def _finalize(problem: CycleProblem, alg: PALC, raw: RawBranch, events, locate_newton, p_span,
               max_steps):
+    raw = jax.tree_util.tree_map(np.asarray, raw)  # host side: no eager jax ops to compile
     k = int(raw.num_points)
     n = raw.u.shape[1] - 1
-    mu = np.asarray(raw.observed["multipliers"][:k])
-    n_unst = np.array([int(np.sum(np.abs(np.asarray(nontrivial_multipliers(jnp.asarray(m))))
-                                  > 1.0)) for m in mu], dtype=int)
+    mu = raw.observed["multipliers"][:k]
+    n_unst = np.array([int(np.sum(np.abs(_nontrivial(m)) > 1.0)) for m in mu], dtype=int)
     special = []
     tau_p = np.asarray(raw.tests[:k, 0])
     det = np.asarray(raw.tests[:k, 1])
@@ -242,51 +253,71 @@ def _finalize(problem: CycleProblem, alg: PALC, raw: RawBranch, events, locate_n
 
 _locate_fold_jit = eqx.filter_jit(locate_fold)
 _locate_bp_jit = eqx.filter_jit(locate_branch_point)
-_jacobian_jit = eqx.filter_jit(lambda alg, problem, u, p: alg.jacobian(problem, u, p))
 
 
-def _extended(problem, alg, kind, za, zb, ta, tb, newton):
+def _evaluate(problem, alg, u, p, tau, p_span, max_steps):
+    """The corrected point near `(u, p)` on the hyperplane orthogonal to `tau`, with its
+    Jacobian, tangent and observables: a first step of the run's own compiled `_step`, so
+    locating special points compiles nothing new for this."""
+    state = _start(problem, alg, np.asarray(u, dtype=float), np.asarray(p, dtype=float),
+                   np.asarray(1.0), np.asarray(tau, dtype=float))
+    return _step(problem, alg, state, p_span, max_steps)
+
+
+def _extended(problem, alg, kind, za, zb, ta, tb, newton, p_span, max_steps):
     t = ta / (ta - tb)
     u0 = za[0] + t * (zb[0] - za[0])
     p0 = za[1] + t * (zb[1] - za[1])
-    jac = _jacobian_jit(alg, problem, u0, p0)[:, :-1]
-    uu, _, vh = jnp.linalg.svd(jac)
+    tau = za[2] + t * (zb[2] - za[2])
+    st = _evaluate(problem, alg, u0, p0, tau, p_span, max_steps)
+    m = u0.shape[0]
+    if bool(st.accepted):
+        u0, p0 = st.u, st.p
+        uu, _, vh = np.linalg.svd(np.asarray(st.jac)[:, :-1])
+        right, left = vh[-1], uu[:, -1]
+    else:  # at a fold the tangent is the null vector
+        right = left = tau[:m] / np.linalg.norm(tau[:m])
+    u0, p0 = np.asarray(u0), np.asarray(p0)
     if kind == "fold":
-        return _locate_fold_jit(problem, u0, p0, vh[-1], newton=newton)
-    return _locate_bp_jit(problem, u0, p0, uu[:, -1], newton=newton)
+        return _locate_fold_jit(problem, u0, p0, right, newton=newton)
+    return _locate_bp_jit(problem, u0, p0, left, newton=newton)
 
 
 def _refine_bracket(problem, alg, raw, i, col, p_span, max_steps, substeps=8):
     """Re-walk the branch from point `i` with `substeps`-times shorter steps until the test
     function `col` changes sign; returns the new, tighter bracket (or None)."""
-    state = _init(problem, alg, raw.u[i], raw.p[i], jnp.asarray(1.0), raw.tau[i])
-    state = eqx.tree_at(lambda s: s.ds, state, raw.ds[i] / substeps)
+    state = _evaluate(problem, alg, raw.u[i], raw.p[i], raw.tau[i], p_span, max_steps)
+    state = eqx.tree_at(lambda s: s.ds, state, jnp.asarray(np.float64(raw.ds[i] / substeps)))
     for _ in range(6 * substeps):
         prev = state
         state = _step(problem, alg, state, p_span, max_steps)
         if not bool(state.accepted):
             continue
         if float(prev.tests[col]) * float(state.tests[col]) < 0:
-            return ((prev.u, prev.p), (state.u, state.p), float(prev.tests[col]),
-                    float(state.tests[col]))
+            return ((prev.u, prev.p, prev.tau), (state.u, state.p, state.tau),
+                    float(prev.tests[col]), float(state.tests[col]))
     return None
 
 
 def _locate_one(problem, alg, raw, i, kind, newton, n, p_span, max_steps):
     if kind in ("fold", "branch_point"):
         col = 0 if kind == "fold" else 1
-        loc = _extended(problem, alg, kind, (raw.u[i], raw.p[i]), (raw.u[i + 1], raw.p[i + 1]),
-                        float(raw.tests[i, col]), float(raw.tests[i + 1, col]), newton)
+        loc = _extended(problem, alg, kind, (raw.u[i], raw.p[i], raw.tau[i]),
+                        (raw.u[i + 1], raw.p[i + 1], raw.tau[i + 1]),
+                        float(raw.tests[i, col]), float(raw.tests[i + 1, col]), newton,
+                        p_span, max_steps)
         if not bool(loc.converged):
             # The bracket was too wide for Newton (a sharp turn, e.g. at flange contact):
             # walk it again with shorter steps and locate from the tighter bracket.
             bracket = _refine_bracket(problem, alg, raw, i, col, p_span, max_steps)
             if bracket is not None:
-                loc = _extended(problem, alg, kind, *bracket, newton)
+                loc = _extended(problem, alg, kind, *bracket, newton, p_span, max_steps)
         u = np.asarray(loc.u)
-        jac_loc = _jacobian_jit(alg, problem, loc.u, loc.p)[:, :-1]
-        mult = np.linalg.eigvals(np.asarray(monodromy_from_jacobian(jac_loc)))
-        nontriv = np.asarray(nontrivial_multipliers(jnp.asarray(mult)))
+        tau = raw.tau[i] + raw.tau[i + 1]
+        at = _evaluate(problem, alg, loc.u, loc.p, tau, p_span, max_steps)
+        mult = np.asarray(at.observed["multipliers"]) if bool(at.accepted) else np.full(
+            n, complex("nan"))
+        nontriv = _nontrivial(mult)
         crit = complex(nontriv[np.argmin(np.abs(nontriv - 1.0))]) if nontriv.size else np.nan
         return CycleSpecialPoint(kind, float(loc.p), u[:n], float(u[n]), i, crit,
                                  bool(loc.converged), float(loc.precision),
@@ -367,14 +398,14 @@ def continue_cycles(
         flow = start.flow if flow is None else flow
         p0 = float(where(params))
         side = 1 if direction is None else direction
-        amp0 = float(jnp.max(start.amplitude))
+        amp0 = float(np.max(np.asarray(start.amplitude)))
         tangent = None
     elif isinstance(start, SpecialPoint):
         s0, t0, p0, hop_section, side, tangent = _hopf_start(f, start, params, where, p_span,
                                                               amplitude)
         section = hop_section if section is None else section
         side = side if direction is None else direction
-        amp0 = float(jnp.max(jnp.abs(s0 - jnp.asarray(start.y)))) or 1.0
+        amp0 = float(np.max(np.abs(np.asarray(s0) - np.asarray(start.y)))) or 1.0
     else:
         raise ValueError(f"start must be a Cycle or a Hopf SpecialPoint, got {type(start)}")
     if flow is None:
@@ -383,9 +414,10 @@ def continue_cycles(
         flow = Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
     if isinstance(start, Cycle) and not (p_span[0] <= p0 <= p_span[1]):
         raise ValueError(f"the start parameter {p0} lies outside p_span {tuple(p_span)}")
-    section.check_index(int(jnp.shape(s0)[0]))
-    u0 = jnp.concatenate([jnp.asarray(s0, dtype=float), jnp.asarray(t0, dtype=float)[None]])
-    params = eqx.tree_at(where, params, jnp.asarray(p0, dtype=float))
+    section.check_index(int(np.shape(s0)[0]))
+    u0 = jnp.asarray(np.concatenate([np.asarray(s0, dtype=float),
+                                     np.asarray(t0, dtype=float).reshape(1)]))
+    params = eqx.tree_at(where, params, jnp.asarray(np.float64(p0)))
     problem = CycleProblem(f, params, StableLens(where), section, flow)
     if algorithm is None:
         algorithm = PALC(
@@ -394,7 +426,7 @@ def continue_cycles(
             u_scale=u_scale if u_scale is not None else 10.0 * max(amp0, 1e-12),
             p_scale=p_scale if p_scale is not None else float(p_span[1] - p_span[0]) / 10,
         )
-    raw = continuation(problem, algorithm, u0, jnp.asarray(p0, dtype=float), p_span=p_span,
+    raw = continuation(problem, algorithm, u0, jnp.asarray(np.float64(p0)), p_span=p_span,
                        max_steps=max_steps, direction=side, callback=callback,
                        progress=progress, tangent=tangent, checkpoint=checkpoint)
     k = int(raw.num_points)
