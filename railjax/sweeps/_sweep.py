@@ -7,6 +7,12 @@ between chunks. With several devices (`jax.devices()`: GPUs, or CPU devices forc
 `XLA_FLAGS=--xla_force_host_platform_device_count=4`) each chunk is sharded along its batch
 axis with `jax.sharding`, with no change to the user's function. A chunk that raises, or an
 output that is not finite, marks its points as failed; the sweep goes on.
+
+With `carry=True` the function also takes and returns a per-point state
+(`fn(params, state) -> (outputs, state)`), passed lane by lane from one chunk to the next: a
+solve can then start from the solution at the neighbouring grid point instead of from a far
+away guess (natural-parameter continuation along the first grid axis when `batch_size` is the
+length of the last axis). The first chunk gets `state=None`.
 """
 
 import dataclasses
@@ -70,8 +76,19 @@ def _batched(fn, lenses, params, x):
     return jax.vmap(lambda xi: fn(_set_all(params, lenses, xi)))(x)
 
 
+@eqx.filter_jit
+def _batched_first(fn, lenses, params, x):
+    return jax.vmap(lambda xi: fn(_set_all(params, lenses, xi), None))(x)
+
+
+@eqx.filter_jit
+def _batched_carry(fn, lenses, params, x, state):
+    return jax.vmap(lambda xi, si: fn(_set_all(params, lenses, xi), si))(x, state)
+
+
 def sweep(fn, params, where, values, *, names=None, batch_size: int = 64,
-          shard: bool = True, progress: bool = False, checkpoint=None) -> SweepResult:
+          shard: bool = True, progress: bool = False, checkpoint=None,
+          carry: bool = False) -> SweepResult:
     """Evaluate `fn(params)` over a grid of parameter values.
 
     **Arguments:**
@@ -87,6 +104,11 @@ def sweep(fn, params, where, values, *, names=None, batch_size: int = 64,
     - `shard`: shard each chunk over all `jax.devices()` when there are several.
     - `progress`: print a progress line per chunk to standard error.
     - `checkpoint`: a path; finished chunks are saved there and a rerun resumes from it.
+    - `carry`: `fn(params, state) -> (outputs, state)` instead: chunk `c` gets, lane by lane,
+      the states that chunk `c - 1` returned (`state=None` for the first chunk, and after a
+      chunk that raised). The grid is flattened with the last axis fastest, so with
+      `batch_size` = the length of the last axis lane `j` of a chunk is the neighbour of lane
+      `j` of the previous chunk along the first axis: warm starts for Newton solves.
 
     **Returns:** a `SweepResult`.
     """
@@ -114,25 +136,48 @@ def sweep(fn, params, where, values, *, names=None, batch_size: int = 64,
     if n_dev > 1:
         mesh = Mesh(np.array(devices), ("batch",))
         sharding = NamedSharding(mesh, PartitionSpec("batch"))
-    out_struct = jax.eval_shape(lambda x: fn(_set_all(params, lenses, x)),
-                                jnp.asarray(points[0]))
-    leaves_struct, treedef = jax.tree_util.tree_flatten(out_struct)
-    results = [np.full((n_chunks * batch,) + s.shape, np.nan, dtype=s.dtype)
-               if jnp.issubdtype(s.dtype, jnp.inexact)
-               else np.zeros((n_chunks * batch,) + s.shape, dtype=s.dtype)
-               for s in leaves_struct]
+    # The output structure comes from the first computed chunk (tracing `fn` once more just
+    # for `eval_shape` costs as much as a few chunks of a warm-started Newton sweep); only a
+    # resumed or a failing sweep asks `eval_shape`.
+    struct = {}
+
+    def get_struct():
+        if not struct:
+            if carry:
+                o, st = jax.eval_shape(lambda x: fn(_set_all(params, lenses, x), None),
+                                       jnp.asarray(points[0]))
+            else:
+                o, st = jax.eval_shape(lambda x: fn(_set_all(params, lenses, x)),
+                                       jnp.asarray(points[0])), None
+            struct["out"], struct["state"] = o, st
+        return struct["out"], struct["state"]
+
+    def allocate(leaves_struct):
+        return [np.full((n_chunks * batch,) + tuple(s.shape), np.nan, dtype=s.dtype)
+                if jnp.issubdtype(s.dtype, jnp.inexact)
+                else np.zeros((n_chunks * batch,) + tuple(s.shape), dtype=s.dtype)
+                for s in leaves_struct]
+
+    results, treedef = None, None
     ok = np.zeros(n_chunks * batch, dtype=bool)
     done = np.zeros(n_chunks, dtype=bool)
     errors = []
+    state = None
     ckpt = pathlib.Path(checkpoint) if checkpoint is not None else None
     if ckpt is not None and ckpt.exists():
         with np.load(ckpt, allow_pickle=False) as data:
             meta = json.loads(str(data["meta"]))
             if meta["n_points"] == n_points and meta["batch"] == batch and np.array_equal(
                     data["points"], points):
+                out_struct, state_struct = get_struct()
+                leaves_struct, treedef = jax.tree_util.tree_flatten(out_struct)
                 done = data["done"].copy()
                 ok = data["ok"].copy()
-                results = [data[f"leaf{i}"].copy() for i in range(len(results))]
+                results = [data[f"leaf{i}"].copy() for i in range(len(leaves_struct))]
+                if carry and "has_state" in data.files and bool(data["has_state"]):
+                    s_leaves, s_def = jax.tree_util.tree_flatten(state_struct)
+                    state = jax.tree_util.tree_unflatten(
+                        s_def, [jnp.asarray(data[f"state{i}"]) for i in range(len(s_leaves))])
     for c in range(n_chunks):
         if done[c]:
             continue
@@ -144,8 +189,16 @@ def sweep(fn, params, where, values, *, names=None, batch_size: int = 64,
         if sharding is not None:
             xj = jax.device_put(xj, sharding)
         try:
-            out = jax.tree_util.tree_leaves(
-                jax.block_until_ready(_batched(fn, lenses, params, xj)))
+            if not carry:
+                out = _batched(fn, lenses, params, xj)
+            elif state is None:
+                out, state = _batched_first(fn, lenses, params, xj)
+            else:
+                out, state = _batched_carry(fn, lenses, params, xj, state)
+            out, out_def = jax.tree_util.tree_flatten(jax.block_until_ready(out))
+            if results is None:
+                treedef = out_def
+                results = allocate([jax.ShapeDtypeStruct(o.shape[1:], o.dtype) for o in out])
             good = np.ones(batch, dtype=bool)
             for i, leaf in enumerate(out):
                 leaf = np.asarray(leaf)
@@ -154,15 +207,25 @@ def sweep(fn, params, where, values, *, names=None, batch_size: int = 64,
                     good &= np.all(np.isfinite(leaf.reshape(batch, -1)), axis=1)
             ok[lo:lo + batch] = good
         except Exception as e:  # noqa: BLE001 - a failed chunk is flagged, not fatal
+            if results is None:
+                out_struct, _ = get_struct()
+                leaves_struct, treedef = jax.tree_util.tree_flatten(out_struct)
+                results = allocate(leaves_struct)
             errors.append(f"chunk {c} (points {lo}..{hi - 1}): {e}")
             ok[lo:lo + batch] = False
+            state = None
         done[c] = True
         if progress:
             print(f"sweep: chunk {c + 1}/{n_chunks}, {int(ok[:hi].sum())}/{hi} ok",
                   file=sys.stderr)
         if ckpt is not None:
             meta = json.dumps({"n_points": n_points, "batch": batch, "format": 1})
+            extra = {}
+            if carry and state is not None:
+                extra = {f"state{i}": np.asarray(leaf)
+                         for i, leaf in enumerate(jax.tree_util.tree_leaves(state))}
             np.savez(ckpt, meta=meta, points=points, done=done, ok=ok,
+                     has_state=np.asarray(bool(extra)), **extra,
                      **{f"leaf{i}": r for i, r in enumerate(results)})
     leaves = [r[:n_points].reshape(grid_shape + r.shape[1:]) for r in results]
     return SweepResult(names=names, axes=axes,

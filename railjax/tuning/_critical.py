@@ -107,6 +107,53 @@ class _HopfSystem(eqx.Module):
         ])
 
 
+def _value_and_jacfwd(g, x):
+    # (g(x), dg/dx) in one forward pass: the primal is computed once, the tangents batched.
+    basis = jnp.eye(x.shape[0], dtype=x.dtype)
+    y, jac = jax.vmap(lambda t: jax.jvp(g, (x,), (t,)), out_axes=(None, -1))(basis)
+    return y, jac
+
+
+class _HopfJacobian(eqx.Module):
+    # The Hopf system's residual and Jacobian from the blocks of the equilibrium problem: one
+    # forward pass over (u, p) (n + 1 tangents) of g = (f, A q_r, A q_i) gives A = f_u, f_p
+    # and the Hessian-vector products d(A q)/d(u, p); the q- and omega-columns are A, omega I
+    # and q itself. jacfwd of the whole residual would push 3n + 2 tangents instead.
+    system: _HopfSystem
+
+    def __call__(self, z, params):
+        f, where, k = self.system.f, self.system.where, self.system.k
+        n = (z.shape[0] - 2) // 3
+        om = z[n + 1]
+        qr, qi = z[n + 2:2 * n + 2], z[2 * n + 2:]
+        problem = EquilibriumProblem(f, params, where)
+
+        def g(x):
+            def res(u):
+                return problem.residual(u, x[n])
+
+            r, aqr = jax.jvp(res, (x[:n],), (qr,))
+            _, aqi = jax.jvp(res, (x[:n],), (qi,))
+            return jnp.concatenate([r, aqr, aqi])
+
+        y, gj = _value_and_jacfwd(g, z[:n + 1])  # (3n,), (3n, n + 1)
+        a = gj[:n, :n]
+        eye, zero = jnp.eye(n, dtype=z.dtype), jnp.zeros((n, n), dtype=z.dtype)
+        col_om = jnp.concatenate([jnp.zeros(n, dtype=z.dtype), qi, -qr])[:, None]
+        top = jnp.concatenate([
+            gj, col_om,
+            jnp.concatenate([zero, a, -om * eye]), jnp.concatenate([zero, om * eye, a]),
+        ], axis=1)
+        row_phase = jnp.zeros(3 * n + 2, dtype=z.dtype).at[2 * n + 2 + k].set(1.0)
+        row_norm = jnp.concatenate([jnp.zeros(n + 2, dtype=z.dtype), 2 * qr, 2 * qi])
+        jac = jnp.concatenate([top, row_phase[None], row_norm[None]])
+        r = jnp.concatenate([
+            y[:n], y[n:2 * n] + om * qi, y[2 * n:] - om * qr,
+            qi[k][None], (jnp.dot(qr, qr) + jnp.dot(qi, qi) - 1.0)[None],
+        ])
+        return r, jac
+
+
 class _CycleFoldSystem(eqx.Module):
     # z = (s, T, p, v) with v in R^{n+1}: R(s, T; p) = 0, R_u v = 0, |v_s| = 1.
     # The normalisation is on the state part of v only: at an equilibrium s = u*, every T and
@@ -122,6 +169,34 @@ class _CycleFoldSystem(eqx.Module):
         r, rv = jax.jvp(lambda x: problem.residual(x, p), (u,), (v,))
         vs = v[:-1]
         return jnp.concatenate([r, rv, (jnp.dot(vs, vs) - 1.0)[None]])
+
+
+class _CycleFoldJacobian(eqx.Module):
+    # The fold-of-cycles system's residual and Jacobian: one forward pass over (u, p) (m + 1
+    # tangents, each a shooting with its variational equations) of g = (R, R_u v) gives
+    # [R_u, R_p] and d(R_u v)/d(u, p); the v-columns are R_u again. jacfwd of the whole
+    # residual would push 2m + 1 tangents through the second-order shooting.
+    system: _CycleFoldSystem
+
+    def __call__(self, z, bundle):
+        params, section, flow = bundle
+        f, where = self.system.f, self.system.where
+        m = (z.shape[0] - 1) // 2
+        v = z[m + 1:]
+        problem = CycleProblem(f, params, where, section, flow)
+
+        def g(x):
+            r, rv = jax.jvp(lambda uu: problem.residual(uu, x[m]), (x[:m],), (v,))
+            return jnp.concatenate([r, rv])
+
+        y, gj = _value_and_jacfwd(g, z[:m + 1])  # (2m,), (2m, m + 1)
+        r_u = gj[:m, :m]
+        v_cols = jnp.concatenate([jnp.zeros((m, m), dtype=z.dtype), r_u])
+        row_norm = jnp.concatenate([jnp.zeros(m + 1, dtype=z.dtype), 2 * v[:-1],
+                                    jnp.zeros(1, dtype=z.dtype)])
+        jac = jnp.concatenate([jnp.concatenate([gj, v_cols], axis=1), row_norm[None]])
+        vs = v[:-1]
+        return jnp.concatenate([y, (jnp.dot(vs, vs) - 1.0)[None]]), jac
 
 
 def linear_critical_speed(model, params: Params, guess: HopfGuess, *, homotopy_steps: int = 4):
@@ -143,14 +218,23 @@ def linear_critical_speed(model, params: Params, guess: HopfGuess, *, homotopy_s
     return _v_lin(_HopfSystem(f, where, k), params, guess, homotopy_steps)
 
 
-@eqx.filter_jit
-def _v_lin(system, params, guess, homotopy_steps):
+def _hopf_z0(system, guess):
     q = guess.q / jnp.linalg.norm(guess.q)
     q = q * jnp.exp(-1j * jnp.angle(q[system.k]))
+    return jnp.concatenate([guess.u, guess.p[None], jnp.abs(guess.omega)[None], q.real,
+                            q.imag])
+
+
+def _v_lin_z(system, params, guess, homotopy_steps):
+    z, ok = implicit_root(system, _hopf_z0(system, guess), params, params0=guess.params,
+                          homotopy_steps=homotopy_steps, jacobian=_HopfJacobian(system))
+    return z, ok
+
+
+@eqx.filter_jit
+def _v_lin(system, params, guess, homotopy_steps):
     n = guess.u.shape[0]
-    z0 = jnp.concatenate([guess.u, guess.p[None], jnp.abs(guess.omega)[None], q.real, q.imag])
-    z, ok = implicit_root(system, z0, params, params0=guess.params,
-                          homotopy_steps=homotopy_steps)
+    z, ok = _v_lin_z(system, params, guess, homotopy_steps)
     return z[n], z[n + 1], ok
 
 
@@ -170,24 +254,121 @@ def nonlinear_critical_speed(model, params: Params, guess: FoldGuess, *,
     return _v_nlin(_CycleFoldSystem(f, where), params, guess, homotopy_steps)
 
 
-@eqx.filter_jit
-def _v_nlin(system, params, guess, homotopy_steps):
-    f, where = system.f, system.where
+_FOLD_NEWTON = optx.Newton(rtol=1e-9, atol=1e-9)
+
+
+def _fold_z0(guess):
     u0 = jnp.concatenate([guess.s, guess.period[None]])
     v0 = guess.v / jnp.linalg.norm(guess.v[:-1])
-    m = u0.shape[0]
-    z0 = jax.lax.stop_gradient(jnp.concatenate([u0, guess.p[None], v0]))
+    return jax.lax.stop_gradient(jnp.concatenate([u0, guess.p[None], v0]))
+
+
+def _v_nlin_z(system, params, guess, homotopy_steps, z0=None, params0=None):
+    f, where = system.f, system.where
+    z0 = _fold_z0(guess) if z0 is None else z0
+    params0 = guess.params if params0 is None else params0
+    m = guess.s.shape[0] + 1
     # The shooting residual is only as exact as the integration (rtol ~1e-10 on states of
     # order one), so the Newton tolerance sits above that noise floor.
     z, ok = implicit_root(system, z0, (params, guess.section, guess.flow),
-                          newton=optx.Newton(rtol=1e-9, atol=1e-9),
-                          params0=(guess.params, guess.section, guess.flow),
-                          homotopy_steps=homotopy_steps)
+                          newton=_FOLD_NEWTON,
+                          params0=(params0, guess.section, guess.flow),
+                          homotopy_steps=homotopy_steps, jacobian=_CycleFoldJacobian(system))
     # A genuine cycle is not a rest point: the vector field does not vanish on it.
     speed = jnp.max(jnp.abs(f(jnp.zeros(()), z[:m - 1], set_param(params, where, z[m]))))
     ok = ok & (speed > 1e-8 * (1.0 + jnp.max(jnp.abs(z[:m - 1]))))
     z = jnp.where(ok, z, jnp.nan)
+    return z, ok
+
+
+@eqx.filter_jit
+def _v_nlin(system, params, guess, homotopy_steps):
+    m = guess.s.shape[0] + 1
+    z, ok = _v_nlin_z(system, params, guess, homotopy_steps)
     return z[m], z[m - 1], ok
+
+
+# -- warm-started sweeps --------------------------------------------------------------------
+
+
+class WarmStartedSpeed(eqx.Module):
+    """`fn(params, state) -> ((speed, omega_or_period, converged), state)` for
+    `rj.sweep(..., carry=True)`: each point is solved from its grid neighbour's solution.
+
+    Built by `warm_linear_critical_speed` / `warm_nonlinear_critical_speed`. With
+    `state=None` (the first chunk of a sweep) a point is solved exactly as the single-point
+    function does it, from the stored guess through `homotopy_steps` intermediate solves;
+    otherwise Newton starts from the neighbour's solution and walks from the neighbour's
+    parameters in `warm_homotopy_steps` steps (0: one Newton solve). Where the neighbour
+    failed, the stored guess is used instead. The root is the same as the single-point
+    function's (same extended system, Newton to the same tolerance), only cheaper to reach.
+    """
+
+    system: eqx.Module
+    guess: eqx.Module
+    kind: str = eqx.field(static=True)
+    homotopy_steps: int = eqx.field(static=True)
+    warm_homotopy_steps: int = eqx.field(static=True)
+
+    def __call__(self, params, state):
+        dyn, _ = eqx.partition(params, eqx.is_inexact_array)
+        if self.kind == "hopf":
+            n = self.guess.u.shape[0]
+            if state is None:
+                z, ok = _v_lin_z(self.system, params, self.guess, self.homotopy_steps)
+            else:
+                z_prev, dyn_prev, ok_prev = state
+                z0 = jnp.where(ok_prev, z_prev, _hopf_z0(self.system, self.guess))
+                p0 = _where_tree(ok_prev, dyn_prev, self.guess.params, params)
+                z, ok = implicit_root(self.system, z0, params, params0=p0,
+                                      homotopy_steps=self.warm_homotopy_steps,
+                                      jacobian=_HopfJacobian(self.system))
+            out = (z[n], z[n + 1], ok)
+        else:
+            m = self.guess.s.shape[0] + 1
+            if state is None:
+                z, ok = _v_nlin_z(self.system, params, self.guess, self.homotopy_steps)
+            else:
+                z_prev, dyn_prev, ok_prev = state
+                z0 = jnp.where(ok_prev, z_prev, _fold_z0(self.guess))
+                p0 = _where_tree(ok_prev, dyn_prev, self.guess.params, params)
+                z, ok = _v_nlin_z(self.system, params, self.guess, self.warm_homotopy_steps,
+                                  z0=z0, params0=p0)
+            out = (z[m], z[m - 1], ok)
+        return out, (jax.lax.stop_gradient(z), jax.lax.stop_gradient(dyn), ok)
+
+
+def _where_tree(pred, dyn_a, params_b, like):
+    # Parameters `dyn_a` (the inexact leaves) where `pred`, else `params_b`; structure of `like`.
+    dyn_b, _ = eqx.partition(params_b, eqx.is_inexact_array)
+    _, static = eqx.partition(like, eqx.is_inexact_array)
+    mixed = jax.tree_util.tree_map(lambda a, b: jnp.where(pred, a, b), dyn_a, dyn_b)
+    return eqx.combine(mixed, static)
+
+
+def warm_linear_critical_speed(model, guess: HopfGuess, *, homotopy_steps: int = 4,
+                               warm_homotopy_steps: int = 0) -> WarmStartedSpeed:
+    """`linear_critical_speed` for `rj.sweep(..., carry=True)`, warm-started from neighbours.
+
+    `rj.sweep(warm_linear_critical_speed(model, guess), params, (lens_a, lens_b), (a, b),
+    batch_size=len(b), carry=True)` gives the same `(v_lin, omega, converged)` as sweeping
+    `linear_critical_speed(model, p, guess)`, from one Newton solve per point instead of
+    `homotopy_steps + 1`.
+    """
+    f, _, where = _unpack(model)
+    q = guess.q / jnp.linalg.norm(guess.q)
+    k = int(np.argmax(np.abs(np.asarray(q))))
+    return WarmStartedSpeed(_HopfSystem(f, where, k), guess, "hopf", homotopy_steps,
+                            warm_homotopy_steps)
+
+
+def warm_nonlinear_critical_speed(model, guess: FoldGuess, *, homotopy_steps: int = 8,
+                                  warm_homotopy_steps: int = 0) -> WarmStartedSpeed:
+    """`nonlinear_critical_speed` for `rj.sweep(..., carry=True)`, warm-started from
+    neighbours (see `warm_linear_critical_speed`); returns `(v_nlin, period, converged)`."""
+    f, _, where = _unpack(model)
+    return WarmStartedSpeed(_CycleFoldSystem(f, where), guess, "fold", homotopy_steps,
+                            warm_homotopy_steps)
 
 
 # -- the whole analysis ---------------------------------------------------------------------

@@ -17,7 +17,7 @@ from jax.flatten_util import ravel_pytree
 
 
 def implicit_root(residual, z0, params, *, newton=None, max_steps: int = 40, params0=None,
-                  homotopy_steps: int = 0):
+                  homotopy_steps: int = 0, jacobian=None):
     """Solve `residual(z, params) = 0` from `z0`; differentiable in `params` by the IFT.
 
     **Arguments:**
@@ -34,6 +34,13 @@ def implicit_root(residual, z0, params, *, newton=None, max_steps: int = 40, par
       (natural-parameter continuation in the parameter vector). Extended systems such as
       the fold of cycles have small Newton basins; this keeps the direct solve robust over a
       sweep. Only the last solve carries derivatives.
+    - `jacobian`: optional `jacobian(z, params) -> (residual, d residual / dz)`, a hashable
+      pure function like `residual` (e.g. one that assembles the Jacobian of an extended
+      system from the blocks of its underlying problem, cheaper than `jax.jacfwd` of the
+      whole residual). With it, Newton's method is the plain iteration
+      `z <- z - J(z)^{-1} R(z)` with optimistix's Cauchy termination (step within
+      `atol + rtol |z|` and `max |R| < atol`, the tolerances taken from `newton`), and the
+      derivative rule uses the same Jacobian.
 
     **Returns:** `(z, converged)`; `z` is NaN where Newton failed, so a failed point of a
     vmapped sweep is flagged, not silently wrong.
@@ -53,18 +60,46 @@ def implicit_root(residual, z0, params, *, newton=None, max_steps: int = 40, par
 
         def walk(z, lam):
             mid = jax.tree_util.tree_map(lambda a, b: a + lam * (b - a), dyn0, dyn_c)
-            z_new = _solve(residual, newton, max_steps, static, z, mid)
+            z_new = _solve(residual, newton, max_steps, static, z, mid, jacobian)
             return z_new, None
 
         lams = jnp.arange(1, homotopy_steps + 1, dtype=float) / (homotopy_steps + 1)
         z0, _ = jax.lax.scan(walk, jax.lax.stop_gradient(z0), lams)
-    z = _root(residual, newton, max_steps, static, z0, dyn)
+    z = _root(residual, newton, max_steps, static, z0, dyn, jacobian)
     ok = jnp.all(jnp.isfinite(z))
     return z, ok
 
 
-def _solve(residual, newton, max_steps, static, z0, dyn):
+def _newton_structured(jacobian, newton, max_steps, z0, params):
+    # Plain Newton with optimistix's Cauchy termination, the Jacobian assembled by `jacobian`.
+    rtol, atol = newton.rtol, newton.atol
+
+    def cond(c):
+        i, z, done, bad = c
+        return (i < max_steps) & ~done & ~bad
+
+    def body(c):
+        i, z, _, _ = c
+        r, jac = jacobian(z, params)
+        dz = jnp.linalg.solve(jac, r)
+        z_new = z - dz
+        small = jnp.max(jnp.abs(dz) / (atol + rtol * jnp.abs(z_new))) < 1.0
+        done = small & (jnp.max(jnp.abs(r)) < atol)
+        bad = ~jnp.all(jnp.isfinite(z_new))
+        return i + 1, z_new, done, bad
+
+    _, z, done, _ = jax.lax.while_loop(
+        cond, body, (jnp.array(0), z0, jnp.array(False), jnp.array(False)))
+    return z, done
+
+
+def _solve(residual, newton, max_steps, static, z0, dyn, jacobian=None):
     params = eqx.combine(dyn, static)
+    if jacobian is not None:
+        z, done = _newton_structured(jacobian, newton, max_steps, z0, params)
+        res = residual(z, params)
+        ok = done & jnp.all(jnp.isfinite(res))
+        return jnp.where(ok, z, jnp.nan)
     sol = optx.root_find(
         lambda z, a: residual(z, eqx.combine(a, static)), newton, z0, args=dyn,
         max_steps=max_steps, throw=False, adjoint=optx.RecursiveCheckpointAdjoint(),
@@ -74,9 +109,9 @@ def _solve(residual, newton, max_steps, static, z0, dyn):
     return jnp.where(ok, sol.value, jnp.nan)
 
 
-def _root(residual, newton, max_steps, static, z0, dyn):
+def _root(residual, newton, max_steps, static, z0, dyn, jacobian=None):
     # custom_jvp needs hashable non-differentiable arguments: pack them in a closure-free way.
-    return _root_cj(_Static(residual, newton, max_steps, static), z0, dyn)
+    return _root_cj(_Static(residual, newton, max_steps, static, jacobian), z0, dyn)
 
 
 class _Static(eqx.Module):
@@ -84,10 +119,11 @@ class _Static(eqx.Module):
     newton: object = eqx.field(static=True)
     max_steps: int = eqx.field(static=True)
     static: object = eqx.field(static=True)
+    jacobian: object = eqx.field(static=True, default=None)
 
 
 def _root_primal(st: _Static, z0, dyn):
-    return _solve(st.residual, st.newton, st.max_steps, st.static, z0, dyn)
+    return _solve(st.residual, st.newton, st.max_steps, st.static, z0, dyn, st.jacobian)
 
 
 _root_cj = jax.custom_jvp(_root_primal, nondiff_argnums=(0,))
@@ -103,7 +139,10 @@ def _root_jvp(st: _Static, primals, tangents):
     if not active:
         return z, jnp.zeros_like(z)
     params = eqx.combine(dyn, st.static)
-    a = jax.jacfwd(lambda zz: st.residual(zz, params))(z)
+    if st.jacobian is not None:
+        a = st.jacobian(z, params)[1]
+    else:
+        a = jax.jacfwd(lambda zz: st.residual(zz, params))(z)
     act_vals = [leaves[i] for i in active]
     flat, unravel = ravel_pytree(act_vals)
 
