@@ -4,7 +4,8 @@ Equilibria through the Hopf point (located, with its Lyapunov coefficient), bran
 onto the unstable cycles, through the fold of cycles at mu = -1 (located on its extended
 system) onto the stable branch. Run: `python benchmarks/cycles.py [--repeat 3]`; writes
 benchmarks/results/cycles.json. Targets (issue 3): <= 1 s warm, <= 15 s first call on the
-2-core CPU. Reports errors against the exact answers and work counts.
+2-core CPU. Reports errors against the exact answers and work counts, wall and CPU time
+(`time.process_time`, all threads: the fairer figure on a shared, loaded machine).
 """
 
 import argparse
@@ -61,17 +62,20 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
-    t0 = time.perf_counter()
+    c0, t0 = time.process_time(), time.perf_counter()
     eq, h, cb = pipeline()
-    first = time.perf_counter() - t0
-    warm = []
+    first, first_cpu = time.perf_counter() - t0, time.process_time() - c0
+    warm, warm_cpu = [], []
     for _ in range(args.repeat):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         pipeline()
         warm.append(time.perf_counter() - t0)
+        warm_cpu.append(time.process_time() - c0)
     out = {
         "device": str(jax.devices()[0]), "machine": platform.machine(), "jax": jax.__version__,
-        "first_call_s": first, "warm_s_median": statistics.median(warm),
+        "load_avg_1min": os.getloadavg()[0],
+        "first_call_s": first, "first_call_cpu_s": first_cpu,
+        "warm_s_median": statistics.median(warm), "warm_cpu_s_median": statistics.median(warm_cpu),
         "equilibrium_steps": int(eq.num_steps), "cycle_steps": int(cb.num_steps),
         "cycle_points": int(cb.num_points),
         "cycle_newton_iterations": int(np.sum(cb.newton_iterations)),

@@ -3,6 +3,11 @@
 from . import contact as contact
 from . import mechanics as mechanics, vehicles as vehicles
 from . import io as io, plotting as plotting
+from ._kernels import (
+    clear_kernel_store as clear_kernel_store,
+    disable_kernel_store as disable_kernel_store,
+    use_kernel_store as use_kernel_store,
+)
 from ._misc import check_float64 as check_float64
 from ._results import RESULTS as RESULTS
 from .continuation import (

@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._custom_types import Array, Float, Int, PyTree
+from .._kernels import kernel
 from .._results import RESULTS
 from ._palc import PALC, ContinuationState
 from ._problem import AbstractContinuationProblem
@@ -70,12 +71,12 @@ def _raw(buffers, num_points, num_steps, result) -> RawBranch:
     return RawBranch(u, p, tau, observed, tests, num_newton, ds, num_points, num_steps, result)
 
 
-@eqx.filter_jit
+@kernel
 def _start(problem, alg: PALC, u0, p0, direction, tangent):
     return alg.start(problem, u0, p0, direction, tangent)
 
 
-@eqx.filter_jit
+@kernel
 def _step(problem, alg: PALC, state, p_span, max_steps: int):
     return alg.step(problem, state, p_span, max_steps)
 

@@ -44,7 +44,7 @@ def value_and_jacfwd(fn, z):
 
 
 def newton(fn, z0: Array, *, rtol: float, atol: float, max_steps: int) -> NewtonSolution:
-    """Solve `fn(z) = 0` from `z0` (`fn(z)` has the shape and dtype of `z`); never raises, failures come back as flags.
+    """Solve `fn(z) = 0` from `z0`, `fn(z)` of the shape and dtype of `z`; never raises.
 
     A singular Jacobian or a non-finite residual stops the iteration with
     `converged = False` and `value` at the last finite iterate.

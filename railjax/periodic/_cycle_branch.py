@@ -29,6 +29,7 @@ import numpy as np
 import optimistix as optx
 
 from .._custom_types import Array, Lens, Params, VectorField
+from .._kernels import kernel
 from .._misc import check_finite_tree, check_float64
 from .._results import RESULTS
 from ..continuation._branch import SpecialPoint
@@ -38,7 +39,6 @@ from ..continuation._locate import locate_branch_point, locate_fold
 from ..continuation._palc import PALC
 from ..continuation._problem import EquilibriumProblem, StableLens, check_lens
 from ..continuation._stepsize import NewtonCountStepSize
-from ..stability._floquet import nontrivial_multipliers
 from ._cycle import Cycle
 from ._flow import Flow
 from ._section import PoincareSection
@@ -95,7 +95,7 @@ class CycleBranch(eqx.Module):
         return [s for s in self.special_points if s.kind == "fold"]
 
 
-_transversality_jit = eqx.filter_jit(hopf_transversality)
+_transversality_jit = kernel(hopf_transversality, name="hopf_transversality")
 
 
 # -- starting from a Hopf point --------------------------------------------------------------
@@ -251,8 +251,8 @@ def _finalize(problem: CycleProblem, alg: PALC, raw: RawBranch, events, locate_n
     return n_unst, tuple(special)
 
 
-_locate_fold_jit = eqx.filter_jit(locate_fold)
-_locate_bp_jit = eqx.filter_jit(locate_branch_point)
+_locate_fold_jit = kernel(locate_fold, name="locate_fold_cycles")
+_locate_bp_jit = kernel(locate_branch_point, name="locate_branch_point_cycles")
 
 
 def _evaluate(problem, alg, u, p, tau, p_span, max_steps):

@@ -50,9 +50,12 @@ def orbit_amplitude(
     An array of shape `(n,)`; NaN if the integration failed.
     """
     ts = period * jnp.linspace(0.0, 1.0, num + 1)
-    sol = flow.solve(f, s, params, 0.0, period, saveat=dfx.SaveAt(ts=ts, dense=True))
+    # Samples from the dense interpolant (which is what `SaveAt(ts=...)` would store too):
+    # `SaveAt(ts=...)` adds diffrax's runtime checks on `ts`, host callbacks that keep the
+    # program out of JAX's persistent cache and out of `jax.export`.
+    sol = flow.solve(f, s, params, 0.0, period, saveat=dfx.SaveAt(dense=True))
     ok = sol.result == dfx.RESULTS.successful
-    ys = sol.ys
+    ys = jax.vmap(sol.evaluate)(ts)
 
     def refine(i):
         k = jnp.argmax(jnp.abs(ys[:, i]))

@@ -1,0 +1,153 @@
+"""The kernel store (`rj.use_kernel_store`) and the Newton iteration behind the PALC step."""
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+import pytest
+
+import railjax as rj
+from railjax import _kernels
+from railjax.continuation._newton import newton
+
+from helpers import hopf_cartesian, subcritical_params
+
+
+def _mu(p):
+    return p["mu"]
+
+
+# -- Newton ------------------------------------------------------------------------------------
+
+
+def test_newton_root_and_jacobian():
+    def fn(z):
+        return jnp.stack([z[0] ** 2 - 2.0, z[1] - z[0] ** 3])
+
+    sol = newton(fn, jnp.array([1.0, 0.0]), rtol=1e-12, atol=1e-12, max_steps=20)
+    r2 = np.sqrt(2.0)
+    assert bool(sol.converged)
+    np.testing.assert_allclose(sol.value, [r2, 2 * r2], rtol=1e-14)
+    # `jac` is F' at the last linearisation point, one converged step before the root.
+    exact = np.array([[2 * r2, 0.0], [-3 * 2.0, 1.0]])
+    np.testing.assert_allclose(sol.jac, exact, rtol=1e-10)
+    assert 4 <= int(sol.num_steps) <= 7  # quadratic convergence from 1.0
+
+
+def test_newton_failures_are_flags():
+    no_root = newton(lambda z: z**2 + 1.0, jnp.array([0.5]), rtol=1e-10, atol=1e-10,
+                     max_steps=15)
+    assert not bool(no_root.converged)
+    assert int(no_root.num_steps) == 15
+    singular = newton(lambda z: jnp.stack([z[0] + z[1], z[0] + z[1] - 1.0]),
+                      jnp.array([0.0, 0.0]), rtol=1e-10, atol=1e-10, max_steps=15)
+    assert not bool(singular.converged)
+    assert np.all(np.isfinite(singular.value))
+
+
+def test_start_correction_continues_from_its_last_iterate():
+    # y' = mu - y^3 - y from a poor guess: more iterations than `max_newton` are needed; the
+    # start correction goes on from its last iterate (`start_tries`) rather than failing.
+    def f(t, y, p):
+        return p["mu"] - y**3 - y
+
+    params = {"mu": jnp.asarray(2.0)}
+
+    def alg(tries):
+        return rj.PALC(corrector=optx.Newton(rtol=1e-12, atol=1e-12),
+                       stepsize=rj.NewtonCountStepSize(ds=0.1, ds_max=0.2), max_newton=3,
+                       start_tries=tries)
+
+    br = rj.continue_equilibria(f, jnp.array([8.0]), params, _mu, p_span=(1.0, 3.0),
+                                algorithm=alg(4), max_steps=3)
+    assert abs(float(br.y[0, 0]) - 1.0) < 1e-12  # y = 1 at mu = 2
+    assert abs(float(br.p[0]) - 2.0) < 1e-15
+    with pytest.raises(ValueError):
+        rj.continue_equilibria(f, jnp.array([8.0]), params, _mu, p_span=(1.0, 3.0),
+                               algorithm=alg(1), max_steps=3)
+
+
+# -- kernel store ------------------------------------------------------------------------------
+
+
+def _key(fn, *args):
+    import equinox as eqx
+    import jax
+
+    k = _kernels.Kernel(fn, name="probe")
+    _kernels._KERNELS.remove(k)
+    dyn, static = eqx.partition((args, {}), eqx.is_array)
+    leaves, tree = jax.tree_util.tree_flatten(dyn)
+    return k._key(static, tree, leaves)
+
+
+def test_fingerprint_is_by_code_not_by_identity():
+    def make(c):
+        return lambda t, y, p: -c * y
+
+    x = jnp.ones(3)
+    # Two closures of the same code over equal values: one key; another value: another key.
+    assert _key(lambda f, y: f(0.0, y, None), make(2.0), x) == _key(
+        lambda f, y: f(0.0, y, None), make(2.0), x)
+    assert _key(lambda f, y: f(0.0, y, None), make(2.0), x) != _key(
+        lambda f, y: f(0.0, y, None), make(3.0), x)
+    # Shapes and dtypes are part of the key.
+    assert _key(lambda f, y: f(0.0, y, None), make(2.0), x) != _key(
+        lambda f, y: f(0.0, y, None), make(2.0), jnp.ones(4))
+
+
+def test_store_round_trip_matches_plain_run(tmp_path):
+    params = subcritical_params(-0.5)
+
+    def branch():
+        return rj.continue_equilibria(hopf_cartesian, jnp.zeros(2), params, _mu,
+                                      p_span=(-0.5, 0.5), ds=0.07, ds_max=0.1)
+
+    plain = branch()
+    try:
+        rj.use_kernel_store(tmp_path)
+        stored = branch()
+        files = sorted(p.name for p in tmp_path.glob("*.kernel"))
+        assert any(n.startswith("_step-") for n in files)
+        for k in _kernels._KERNELS:  # as in a new process: load from disk
+            k.loaded.clear()
+        loaded = branch()
+        assert sorted(p.name for p in tmp_path.glob("*.kernel")) == files
+    finally:
+        rj.disable_kernel_store()
+    for b in (stored, loaded):
+        np.testing.assert_allclose(b.p, plain.p, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(b.y, plain.y, rtol=0, atol=1e-14)
+        (h,) = b.hopf_points()
+        assert abs(h.p) < 1e-10
+
+
+_CHILD = textwrap.dedent("""
+    import sys, time
+    import jax
+    jax.config.update("jax_enable_x64", True)
+    sys.path.insert(0, sys.argv[2])
+    import jax.numpy as jnp
+    import railjax as rj
+    from helpers import hopf_cartesian, subcritical_params
+    rj.use_kernel_store(sys.argv[1])
+    t0 = time.perf_counter()
+    b = rj.continue_equilibria(hopf_cartesian, jnp.zeros(2), subcritical_params(-0.5),
+                               lambda p: p["mu"], p_span=(-0.5, 0.5), ds=0.07, ds_max=0.1)
+    print(repr(float(b.p[-1])), time.perf_counter() - t0)
+""")
+
+
+@pytest.mark.slow
+def test_second_process_loads_the_kernels(tmp_path):
+    here = os.path.dirname(__file__)
+    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
+    outs = [subprocess.run([sys.executable, "-c", _CHILD, str(tmp_path), here], env=env,
+                           capture_output=True, text=True, check=True).stdout.split()
+            for _ in range(2)]
+    assert outs[0][0] == outs[1][0]
+    assert float(outs[1][1]) < float(outs[0][1])
