@@ -669,6 +669,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"railjax {__version__}")
     parser.add_argument("--debug", action="store_true",
                         help="show Python tracebacks instead of one-line errors")
+    parser.add_argument("--kernel-store", default=None, metavar="DIR",
+                        help="keep compiled kernels here so that the next run starts warm "
+                             "(default $RAILJAX_KERNEL_STORE, else ~/.cache/railjax/kernels)")
+    parser.add_argument("--no-kernel-store", action="store_true",
+                        help="compile everything afresh and store nothing")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
     p = sub.add_parser(
@@ -765,6 +770,10 @@ def main(argv=None) -> int:
         if args.command is None:
             parser.print_help()
             return EXIT_USAGE
+        if not args.no_kernel_store:
+            from ._kernels import use_kernel_store
+
+            use_kernel_store(args.kernel_store)
         return args.run(args)
     except UserError as e:
         if debug:
@@ -783,3 +792,7 @@ def main(argv=None) -> int:
         _echo(f"{_PROG}: error: the computation failed: {first} (rerun with --debug for the "
               "traceback)", err=True)
         return EXIT_FAILED
+    finally:
+        from ._kernels import disable_kernel_store
+
+        disable_kernel_store()  # an in-process caller gets its JAX cache settings back

@@ -17,10 +17,16 @@ new kernel, never a stale one. What the key cannot see is a vector field that re
 state outside its arguments at trace time (a global array changed in place, a file); pass
 such data in `params`, or call `clear_kernel_store()`.
 
-Programs that carry host callbacks (equinox runtime checks) cannot be exported; those fall
-back to an ordinary `eqx.filter_jit` call, once per process, with a warning naming them.
+Programs that carry host callbacks cannot be exported. The callbacks in railjax's programs
+are equinox runtime checks (e.g. lineax's in optimistix's implicit-function JVP, which the
+forward sensitivities of an implicit solver go through), so kernels are traced for export
+with those checks in equinox's `nan` mode: a check that fires yields NaN, which railjax's
+finiteness checks turn into a failed step. A program that still has a callback (a user's own
+`jax.debug.callback`, say) falls back to an ordinary `eqx.filter_jit` call, once per process,
+with a warning naming it.
 """
 
+import contextlib
 import dataclasses
 import functools
 import hashlib
@@ -349,7 +355,8 @@ class Kernel:
             return out_leaves
 
         try:
-            exported = jax.export.export(jax.jit(flat))(*leaves)
+            with _checks_as_nan():
+                exported = jax.export.export(jax.jit(flat))(*leaves)
             blob = _dumps((exported.serialize(), out_tree_box[0]))
         except (NotImplementedError, TypeError, ValueError, pickle.PicklingError) as e:
             self.unexportable.add(key)
@@ -360,6 +367,26 @@ class Kernel:
         tmp.write_bytes(blob)
         os.replace(tmp, path)  # atomic: concurrent processes never read half a file
         return jax.jit(exported.call), out_tree_box[0]
+
+
+@contextlib.contextmanager
+def _checks_as_nan():
+    """Trace with equinox's runtime checks in `nan` mode (no host callbacks, so the program
+    can be exported). Safe for railjax's kernels: every result they return is checked for
+    finiteness (a failed step, a non-converged extended system), so a check that fires
+    turns into a flagged failure, never a silent number. The setting is restored at once;
+    programs traced outside the store keep raising."""
+    try:
+        from equinox import _errors
+    except ImportError:  # pragma: no cover - other equinox versions
+        yield
+        return
+    old = getattr(_errors, "EQX_ON_ERROR", None)
+    _errors.EQX_ON_ERROR = "nan"
+    try:
+        yield
+    finally:
+        _errors.EQX_ON_ERROR = old
 
 
 def kernel(fn=None, *, name=None):
