@@ -6,6 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._custom_types import Array, Lens, Params, VectorField
+from .._kernels import kernel
 from .._misc import check_finite_tree, check_float64
 from .._results import RESULTS
 from ._branch import BRANCH_POINT, FOLD, HOPF, EquilibriumBranch, SpecialPoints
@@ -234,7 +235,7 @@ def _finalize(problem, alg, raw: RawBranch, max_special: int, events: tuple,
     )
 
 
-_finalize_jit = eqx.filter_jit(_finalize)
+_finalize_jit = kernel(_finalize, name="equilibria_finalize")
 
 
 def _validate(f, y0, params, where, p_span):
