@@ -1,13 +1,31 @@
 """Sweeps of critical speeds of the bogie: vmapped batches against a Python loop, and gradients.
 
 Maps `v_lin` over primary longitudinal (yaw) stiffness x primary lateral stiffness
-(`--grid 32`, default) and `v_nlin` over a smaller grid (`--grid-nlin 16`), each point one
-direct solve of the Hopf / fold-of-cycles system started from the nominal bogie's critical
-point (`rj.sweep` = chunked, sharded `jax.vmap`). Reports total time, per-point time against a
-loop of single jitted calls (target >= 5x throughput), and the cost of `jax.grad` of `v_lin`
-and `v_nlin` relative to one evaluation (target <= 3x). Writes benchmarks/results/sweeps.json.
+(`--grid 32`, default) and `v_nlin` over a smaller grid (`--grid-nlin 16`), both +-50 % about
+the nominal bogie, each point one direct solve of the Hopf / fold-of-cycles extended system.
 
-Run: `python benchmarks/sweeps.py [--grid 32] [--grid-nlin 16] [--loop 16]`.
+Timed, for each map (all float64, warm = compiled functions reused):
+
+- `loop`: the honest baseline, a Python loop over grid points of the public single-point
+  function a user would call (`rj.linear_critical_speed(model, p, cs.hopf_guess)`, default
+  homotopy from the nominal point), jitted with the two swept values as arguments and
+  compiled once; `--loop` points spread over the grid.
+- `sweep`: `rj.sweep` of that same function (chunked `jax.vmap`, `--batch` points per chunk):
+  the same algorithm per point, batched.
+- `sweep_warm`: `rj.sweep(..., carry=True)` of `rj.tuning.warm_*_critical_speed`: the same
+  extended system and Newton tolerance, each point started from its neighbour's solution
+  (one Newton solve, or `--warm-homotopy` short steps, instead of the homotopy from the
+  nominal point); chunk = one grid row.
+- `loop_warm`: that warm-started solve called point by point in a Python loop (jitted,
+  compiled once): separates what the batching buys from what the warm start buys.
+
+Also: the largest difference between the sweeps and the loop (same points), and the cost of
+`jax.grad` of `v_lin` / `v_nlin` (w.r.t. all parameters, and w.r.t. the two swept ones) over
+one evaluation, at an off-nominal point (target <= 3x). Writes
+`benchmarks/results/sweeps_{grid}x{grid_nlin}.json` (and `sweeps.json` for the full default
+run) with the maps.
+
+Run: `python benchmarks/sweeps.py [--grid 32] [--grid-nlin 16] [--loop 64] [--loop-nlin 4]`.
 """
 
 import argparse
@@ -17,7 +35,6 @@ import pathlib
 import platform
 import statistics
 import time
-import timeit
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 import jax  # noqa: E402
@@ -38,72 +55,189 @@ def k_y(p):
     return p.vehicle.primary.k_y
 
 
+def _load():
+    return [float(x) for x in os.getloadavg()]
+
+
+def _median_time(fn, repeat=3):
+    ts = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn())
+        ts.append(time.perf_counter() - t0)
+    return statistics.median(ts)
+
+
+def bench_map(name, model, p0, single_fn, warm_fn, n, n_loop, batch, rel=0.5):
+    """Time one map; `single_fn(p) -> (speed, aux, ok)`, `warm_fn` a `WarmStartedSpeed`."""
+    kx0, ky0 = float(k_x(p0)), float(k_y(p0))
+    axes = (np.linspace(1 - rel, 1 + rel, n) * kx0, np.linspace(1 - rel, 1 + rel, n) * ky0)
+    pts = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)
+    res = {"grid": [n, n], "axes": {"k_x": axes[0].tolist(), "k_y": axes[1].tolist()},
+           "load_before": _load()}
+
+    def with_xy(a, b):
+        return eqx.tree_at(k_y, eqx.tree_at(k_x, p0, a), b)
+
+    # Loop baseline: the public single-point function, jitted, compiled once.
+    single = jax.jit(lambda a, b: single_fn(with_xy(a, b)))
+    idx = np.unique(np.linspace(0, n * n - 1, min(n_loop, n * n)).round().astype(int))
+    t0 = time.perf_counter()
+    jax.block_until_ready(single(jnp.asarray(pts[idx[0], 0]), jnp.asarray(pts[idx[0], 1])))
+    res["loop_compile_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    loop_vals = []
+    for i in idx:
+        out = jax.block_until_ready(single(jnp.asarray(pts[i, 0]), jnp.asarray(pts[i, 1])))
+        loop_vals.append(float(out[0]))
+    res["loop_points"] = int(idx.size)
+    res["loop_per_point_s"] = (time.perf_counter() - t0) / idx.size
+    print(f"{name}: loop {res['loop_per_point_s'] * 1e3:.3f} ms/point over {idx.size} points",
+          flush=True)
+
+    # Warm-started sweep (carry along the first axis, one row per chunk).
+    t0 = time.perf_counter()
+    warm = rj.sweep(warm_fn, p0, (k_x, k_y), axes, names=("k_x", "k_y"), batch_size=n,
+                    carry=True)
+    res["sweep_warm_first_s"] = time.perf_counter() - t0
+    res["sweep_warm_ok"] = int(warm.ok.sum())
+    if name == "v_lin":
+        res["sweep_warm_s"] = _median_time(lambda: rj.sweep(
+            warm_fn, p0, (k_x, k_y), axes, batch_size=n, carry=True).outputs)
+    else:  # one run is minutes: the first run's time less its compile is not separable;
+        res["sweep_warm_s"] = res["sweep_warm_first_s"]  # report the first run (upper bound)
+    res["sweep_warm_per_point_s"] = res["sweep_warm_s"] / n**2
+    print(f"{name}: warm sweep {res['sweep_warm_s']:.2f} s "
+          f"({res['sweep_warm_per_point_s'] * 1e3:.3f} ms/point, first call "
+          f"{res['sweep_warm_first_s']:.1f} s), {res['sweep_warm_ok']}/{n * n} ok", flush=True)
+
+    # Plain sweep of the public function (same algorithm per point as the loop).
+    if name == "v_lin":
+        t0 = time.perf_counter()
+        plain = rj.sweep(single_fn, p0, (k_x, k_y), axes, names=("k_x", "k_y"),
+                         batch_size=batch)
+        res["sweep_first_s"] = time.perf_counter() - t0
+        res["sweep_s"] = _median_time(lambda: rj.sweep(
+            single_fn, p0, (k_x, k_y), axes, batch_size=batch).outputs)
+        res["sweep_ok"] = int(plain.ok.sum())
+        res["sweep_per_point_s"] = res["sweep_s"] / n**2
+        res["sweep_batch"] = batch
+        res["ratio_sweep_vs_loop"] = res["loop_per_point_s"] / res["sweep_per_point_s"]
+        flat = np.asarray(plain.outputs[0]).ravel()
+        res["max_diff_sweep_vs_loop"] = float(np.nanmax(np.abs(flat[idx] - loop_vals)))
+        res["max_diff_sweep_vs_sweep_warm"] = float(np.nanmax(np.abs(
+            np.asarray(plain.outputs[0]) - np.asarray(warm.outputs[0]))))
+        print(f"{name}: plain sweep {res['sweep_s']:.2f} s "
+              f"({res['sweep_per_point_s'] * 1e3:.3f} ms/point), ratio "
+              f"{res['ratio_sweep_vs_loop']:.2f}x", flush=True)
+
+    # The warm-started solve in a Python loop, row by row (same algorithm as sweep_warm).
+    warm_first = eqx.filter_jit(lambda a, b: warm_fn(with_xy(a, b), None))
+    warm_next = eqx.filter_jit(lambda a, b, s: warm_fn(with_xy(a, b), s))
+    n_rows = max(2, min(n, int(np.ceil(n_loop / n)) + 1)) if name == "v_lin" else 2
+    row_idx = np.arange(n)[: n if name == "v_lin" else min(n, n_loop)]
+    states = {}
+    for j in row_idx:  # row 0 (compile + homotopy, not timed)
+        _, states[j] = jax.block_until_ready(
+            warm_first(jnp.asarray(pts[j, 0]), jnp.asarray(pts[j, 1])))
+    i0 = n + row_idx[0]
+    jax.block_until_ready(warm_next(jnp.asarray(pts[i0, 0]), jnp.asarray(pts[i0, 1]),
+                                    states[row_idx[0]]))
+    t0 = time.perf_counter()
+    count = 0
+    warm_loop_vals = []
+    for r in range(1, n_rows):
+        for j in row_idx:
+            i = r * n + j
+            out, states[j] = jax.block_until_ready(
+                warm_next(jnp.asarray(pts[i, 0]), jnp.asarray(pts[i, 1]), states[j]))
+            warm_loop_vals.append((i, float(out[0])))
+            count += 1
+    res["loop_warm_points"] = count
+    res["loop_warm_per_point_s"] = (time.perf_counter() - t0) / count
+    flat_w = np.asarray(warm.outputs[0]).ravel()
+    res["max_diff_sweep_warm_vs_loop_warm"] = float(np.nanmax(
+        [abs(flat_w[i] - v) for i, v in warm_loop_vals]))
+    res["max_diff_sweep_warm_vs_loop"] = float(np.nanmax(np.abs(flat_w[idx] - loop_vals)))
+    res["ratio_sweep_warm_vs_loop"] = res["loop_per_point_s"] / res["sweep_warm_per_point_s"]
+    res["ratio_sweep_warm_vs_loop_warm"] = (res["loop_warm_per_point_s"]
+                                            / res["sweep_warm_per_point_s"])
+    print(f"{name}: warm loop {res['loop_warm_per_point_s'] * 1e3:.3f} ms/point; ratios "
+          f"warm sweep / loop {res['ratio_sweep_warm_vs_loop']:.1f}x, warm sweep / warm loop "
+          f"{res['ratio_sweep_warm_vs_loop_warm']:.1f}x; max diff to loop "
+          f"{res['max_diff_sweep_warm_vs_loop']:.2e}", flush=True)
+
+    # Gradient cost at an off-nominal point: the full single-point function (homotopy from
+    # the nominal point, then the IFT derivative of the last solve).
+    p_off = with_xy(jnp.asarray(1.2 * kx0), jnp.asarray(0.8 * ky0))
+    val = eqx.filter_jit(lambda p: single_fn(p)[0])
+    grad_all = eqx.filter_jit(jax.grad(lambda p: single_fn(p)[0]))
+    grad_two = jax.jit(jax.grad(lambda ab: single_fn(with_xy(ab[0], ab[1]))[0]))
+    ab = jnp.asarray([1.2 * kx0, 0.8 * ky0])
+    jax.block_until_ready(val(p_off))
+    jax.block_until_ready(grad_all(p_off))
+    jax.block_until_ready(grad_two(ab))
+    rep = 5 if name == "v_lin" else 3
+    res["eval_s"] = _median_time(lambda: val(p_off), rep)
+    res["grad_all_s"] = _median_time(lambda: grad_all(p_off), rep)
+    res["grad_two_s"] = _median_time(lambda: grad_two(ab), rep)
+    res["grad_all_over_eval"] = res["grad_all_s"] / res["eval_s"]
+    res["grad_two_over_eval"] = res["grad_two_s"] / res["eval_s"]
+    g2 = np.asarray(grad_two(ab))
+    res["grad_two_at_off_point"] = g2.tolist()
+    print(f"{name}: eval {res['eval_s'] * 1e3:.2f} ms, grad (all params) "
+          f"{res['grad_all_over_eval']:.2f}x, grad (k_x, k_y) {res['grad_two_over_eval']:.2f}x",
+          flush=True)
+    out = np.asarray(warm.outputs[0])
+    res["map"] = np.where(np.isfinite(out), out, np.nan).tolist()
+    res["ok_map"] = np.asarray(warm.ok).tolist()
+    res["range"] = [float(np.nanmin(out)), float(np.nanmax(out))]
+    res["load_after"] = _load()
+    return res
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--grid", type=int, default=32)
     ap.add_argument("--grid-nlin", type=int, default=16)
-    ap.add_argument("--loop", type=int, default=16, help="points in the Python-loop baseline")
-    ap.add_argument("--batch", type=int, default=64)
+    ap.add_argument("--loop", type=int, default=64, help="points in the v_lin loop baseline")
+    ap.add_argument("--loop-nlin", type=int, default=4, help="points in the v_nlin loop")
+    ap.add_argument("--batch", type=int, default=256, help="chunk of the plain v_lin sweep")
+    ap.add_argument("--warm-homotopy", type=int, default=1,
+                    help="homotopy steps from the neighbour in the warm v_nlin sweep")
     args = ap.parse_args()
     model = rj.vehicles.load("bogie")
+    out = {"device": str(jax.devices()[0]), "n_devices": len(jax.devices()),
+           "machine": platform.machine(), "cpus": os.cpu_count(), "jax": jax.__version__,
+           "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+           "load_start": _load(), "args": vars(args)}
     t0 = time.perf_counter()
     cs = rj.critical_speeds(model, v_range=(20.0, 120.0), cycles=args.grid_nlin > 0)
-    t_cs = time.perf_counter() - t0
-    print(f"critical_speeds: v_lin={cs.v_lin:.4f} v_nlin={cs.v_nlin:.4f} m/s ({t_cs:.1f} s)")
+    out["critical_speeds_s"] = time.perf_counter() - t0
+    out["v_lin"], out["v_nlin"] = float(cs.v_lin), float(cs.v_nlin)
+    print(f"critical_speeds: v_lin={cs.v_lin:.4f} v_nlin={cs.v_nlin:.4f} m/s "
+          f"({out['critical_speeds_s']:.1f} s)", flush=True)
     p0 = model.params
-    kx0, ky0 = float(k_x(p0)), float(k_y(p0))
-    out = {"device": str(jax.devices()[0]), "n_devices": len(jax.devices()),
-           "machine": platform.machine(), "jax": jax.__version__,
-           "v_lin": cs.v_lin, "v_nlin": cs.v_nlin, "critical_speeds_s": t_cs}
-
-    def v_lin(p):
-        return rj.linear_critical_speed(model, p, cs.hopf_guess)[0]
-
-    def v_nlin(p):
-        return rj.nonlinear_critical_speed(model, p, cs.fold_guess)[0]
-
-    for name, fn, n in (("v_lin", v_lin, args.grid), ("v_nlin", v_nlin, args.grid_nlin)):
-        if n <= 0 or (name == "v_nlin" and cs.fold_guess is None):
-            continue
-        axes = (np.linspace(0.5, 1.5, n) * kx0, np.linspace(0.5, 1.5, n) * ky0)
-        t0 = time.perf_counter()
-        res = rj.sweep(fn, p0, (k_x, k_y), axes, names=("k_x", "k_y"),
-                       batch_size=args.batch)
-        total = time.perf_counter() - t0
-        # Loop baseline: one jitted single-point call per grid point (compiled once).
-        single = jax.jit(lambda a, b: fn(eqx.tree_at(k_y, eqx.tree_at(k_x, p0, a), b)))
-        pts = [(jnp.asarray(a), jnp.asarray(b)) for a, b in
-               zip(np.ravel(np.meshgrid(*axes, indexing="ij")[0])[: args.loop],
-                   np.ravel(np.meshgrid(*axes, indexing="ij")[1])[: args.loop])]
-        jax.block_until_ready(single(*pts[0]))
-        t0 = time.perf_counter()
-        for a, b in pts:
-            jax.block_until_ready(single(a, b))
-        loop_per_point = (time.perf_counter() - t0) / len(pts)
-        # Warm sweep time (the compiled chunk reused).
-        t0 = time.perf_counter()
-        rj.sweep(fn, p0, (k_x, k_y), axes, batch_size=args.batch)
-        warm = time.perf_counter() - t0
-        # Gradient w.r.t. all parameters vs one evaluation.
-        val = jax.jit(fn)
-        grad = jax.jit(jax.grad(fn))
-        jax.block_until_ready(val(p0))
-        jax.block_until_ready(grad(p0))
-        t_val = statistics.median(timeit.repeat(lambda: jax.block_until_ready(val(p0)),
-                                                number=1, repeat=3))
-        t_grad = statistics.median(timeit.repeat(lambda: jax.block_until_ready(grad(p0)),
-                                                 number=1, repeat=3))
-        out[name] = {
-            "grid": [n, n], "ok": int(res.ok.sum()), "first_sweep_s": total,
-            "warm_sweep_s": warm, "warm_per_point_s": warm / n**2,
-            "loop_per_point_s": loop_per_point,
-            "throughput_ratio": loop_per_point / (warm / n**2),
-            "eval_s": t_val, "grad_s": t_grad, "grad_over_eval": t_grad / t_val,
-            "range": [float(np.nanmin(res.outputs)), float(np.nanmax(res.outputs))],
-        }
-        print(name, json.dumps(out[name]))
-    path = pathlib.Path(__file__).parent / "results" / f"sweeps_{args.grid}x{args.grid_nlin}.json"
-    path.write_text(json.dumps(out, indent=2))
+    t_all = time.perf_counter()
+    if args.grid > 0:
+        out["map_v_lin"] = bench_map(
+            "v_lin", model, p0, lambda p: rj.linear_critical_speed(model, p, cs.hopf_guess),
+            rj.tuning.warm_linear_critical_speed(model, cs.hopf_guess), args.grid,
+            args.loop, args.batch)
+    if args.grid_nlin > 0 and cs.fold_guess is not None:
+        out["map_v_nlin"] = bench_map(
+            "v_nlin", model, p0,
+            lambda p: rj.nonlinear_critical_speed(model, p, cs.fold_guess),
+            rj.tuning.warm_nonlinear_critical_speed(
+                model, cs.fold_guess, warm_homotopy_steps=args.warm_homotopy),
+            args.grid_nlin, args.loop_nlin, args.batch)
+    out["maps_total_s"] = time.perf_counter() - t_all
+    out["load_end"] = _load()
+    results = pathlib.Path(__file__).parent / "results"
+    path = results / f"sweeps_{args.grid}x{args.grid_nlin}.json"
+    path.write_text(json.dumps(out, indent=1))
+    if args.grid == 32 and args.grid_nlin == 16:
+        (results / "sweeps.json").write_text(json.dumps(out, indent=1))
     print(f"wrote {path}")
 
 

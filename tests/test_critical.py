@@ -154,3 +154,57 @@ def test_tune_reaches_the_analytic_optimum(exact_cs):
     assert res.objective > res.initial_objective
     # Re-checked by a full continuation at the optimum.
     assert abs(res.recheck.v_nlin - (-1.0)) < 1e-7
+
+
+def test_structured_jacobians_equal_jacfwd(exact_cs):
+    # The Hopf and fold-of-cycles Jacobians assembled from one forward pass over (u, p)
+    # equal jacfwd of the whole extended residual, away from the root too.
+    from railjax.tuning._critical import (_CycleFoldJacobian, _CycleFoldSystem, _fold_z0,
+                                          _HopfJacobian, _HopfSystem, _hopf_z0)
+
+    problem, cs = exact_cs
+    where = problem.speed
+    hopf = _HopfSystem(shifted_hopf, where, 0)
+    z = _hopf_z0(hopf, cs.hopf_guess) + 0.03 * jnp.arange(8.0)
+    params = {**PARAMS, "b": jnp.asarray(0.3)}
+    r, jac = _HopfJacobian(hopf)(z, params)
+    np.testing.assert_allclose(r, hopf(z, params), rtol=0, atol=1e-13)
+    np.testing.assert_allclose(jac, jax.jacfwd(hopf)(z, params), rtol=0, atol=1e-12)
+    fold = _CycleFoldSystem(shifted_hopf, where)
+    g = cs.fold_guess
+    z = _fold_z0(g) * (1.0 + 0.01 * jnp.arange(_fold_z0(g).size))
+    bundle = (params, g.section, g.flow)
+    r, jac = eqx.filter_jit(_CycleFoldJacobian(fold))(z, bundle)
+    np.testing.assert_allclose(r, fold(z, bundle), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(jac, eqx.filter_jit(jax.jacfwd(fold))(z, bundle), rtol=0,
+                               atol=1e-9)
+
+
+def test_warm_started_sweeps_equal_single_calls(exact_cs):
+    # rj.sweep(carry=True) of the warm-started solves (one Newton solve from the grid
+    # neighbour) gives the single-point functions' roots; both equal the exact critical speeds.
+    problem, cs = exact_cs
+    shifts = jnp.linspace(-0.1, 0.3, 3)
+    a_values = jnp.linspace(1.8, 2.1, 3)
+    b_values = jnp.linspace(0.05, 0.2, 3)
+    lin = rj.sweep(rj.tuning.warm_linear_critical_speed(problem, cs.hopf_guess), PARAMS,
+                   (lambda p: p["shift"], lambda p: p["a"]), (shifts, a_values),
+                   batch_size=3, carry=True)
+    # (The fold system's stored guess reaches shifts of the Hopf point only nearby: the
+    # v_nlin grid is over a and b.)
+    nlin = rj.sweep(rj.tuning.warm_nonlinear_critical_speed(problem, cs.fold_guess), PARAMS,
+                    (lambda p: p["a"], lambda p: p["b"]), (a_values, b_values),
+                    batch_size=3, carry=True)
+    assert lin.ok.all() and nlin.ok.all()
+    for i in range(3):
+        for j in range(3):
+            s, a, b = shifts[i], a_values[j], b_values[j]
+            p = {**PARAMS, "shift": s, "a": a}
+            v_lin = float(rj.linear_critical_speed(problem, p, cs.hopf_guess)[0])
+            assert abs(float(lin.outputs[0][i, j]) - v_lin) < 1e-10
+            assert abs(v_lin + float(s)) < 1e-10
+            a, b = a_values[i], b_values[j]
+            p = {**PARAMS, "a": a, "b": b}
+            v_nlin = float(rj.nonlinear_critical_speed(problem, p, cs.fold_guess)[0])
+            assert abs(float(nlin.outputs[0][i, j]) - v_nlin) < 1e-10
+            assert abs(v_nlin - (-0.1 - float(a) ** 2 / 4)) < 1e-8

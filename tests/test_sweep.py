@@ -80,3 +80,25 @@ def test_sharded_sweep_on_four_host_devices_equals_unsharded():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=900)
     assert "SHARDED-OK" in out.stdout, out.stderr[-3000:]
+
+
+def test_carry_passes_states_lane_by_lane(tmp_path):
+    # Lane j of chunk c gets the state lane j of chunk c - 1 returned: with batch_size = the
+    # last axis, the state walks along the first axis (a cumulative sum here).
+    params = {"a": jnp.array(0.0), "b": jnp.array(0.0)}
+
+    def fn(p, state):
+        prev = jnp.zeros(()) if state is None else state
+        total = prev + p["a"] * 10 + p["b"]
+        return {"total": total, "first": jnp.asarray(state is None)}, total
+
+    a, b = jnp.arange(4.0), jnp.arange(3.0)
+    res = rj.sweep(fn, params, (lambda p: p["a"], lambda p: p["b"]), (a, b), batch_size=3,
+                   carry=True, checkpoint=tmp_path / "carry.npz")
+    grid = np.asarray(a)[:, None] * 10 + np.asarray(b)
+    np.testing.assert_allclose(res.outputs["total"], np.cumsum(grid, axis=0))
+    assert res.outputs["first"][0].all() and not res.outputs["first"][1:].any()
+    assert res.ok.all()
+    again = rj.sweep(fn, params, (lambda p: p["a"], lambda p: p["b"]), (a, b), batch_size=3,
+                     carry=True, checkpoint=tmp_path / "carry.npz")
+    np.testing.assert_array_equal(again.outputs["total"], res.outputs["total"])

@@ -263,7 +263,8 @@ def _fold_z0(guess):
     return jax.lax.stop_gradient(jnp.concatenate([u0, guess.p[None], v0]))
 
 
-def _v_nlin_z(system, params, guess, homotopy_steps, z0=None, params0=None):
+def _v_nlin_z(system, params, guess, homotopy_steps, z0=None, params0=None,
+              predictor=False):
     f, where = system.f, system.where
     z0 = _fold_z0(guess) if z0 is None else z0
     params0 = guess.params if params0 is None else params0
@@ -273,7 +274,8 @@ def _v_nlin_z(system, params, guess, homotopy_steps, z0=None, params0=None):
     z, ok = implicit_root(system, z0, (params, guess.section, guess.flow),
                           newton=_FOLD_NEWTON,
                           params0=(params0, guess.section, guess.flow),
-                          homotopy_steps=homotopy_steps, jacobian=_CycleFoldJacobian(system))
+                          homotopy_steps=homotopy_steps, jacobian=_CycleFoldJacobian(system),
+                          predictor=predictor)
     # A genuine cycle is not a rest point: the vector field does not vanish on it.
     speed = jnp.max(jnp.abs(f(jnp.zeros(()), z[:m - 1], set_param(params, where, z[m]))))
     ok = ok & (speed > 1e-8 * (1.0 + jnp.max(jnp.abs(z[:m - 1]))))
@@ -298,8 +300,9 @@ class WarmStartedSpeed(eqx.Module):
     Built by `warm_linear_critical_speed` / `warm_nonlinear_critical_speed`. With
     `state=None` (the first chunk of a sweep) a point is solved exactly as the single-point
     function does it, from the stored guess through `homotopy_steps` intermediate solves;
-    otherwise Newton starts from the neighbour's solution and walks from the neighbour's
-    parameters in `warm_homotopy_steps` steps (0: one Newton solve). Where the neighbour
+    otherwise Newton starts from the tangent prediction at the neighbour's solution
+    (`implicit_root(..., predictor=True)`) and walks from the neighbour's parameters in
+    `warm_homotopy_steps` Euler-Newton steps (0: one predicted Newton solve). Where the neighbour
     failed, the stored guess is used instead. The root is the same as the single-point
     function's (same extended system, Newton to the same tolerance), only cheaper to reach.
     """
@@ -322,7 +325,7 @@ class WarmStartedSpeed(eqx.Module):
                 p0 = _where_tree(ok_prev, dyn_prev, self.guess.params, params)
                 z, ok = implicit_root(self.system, z0, params, params0=p0,
                                       homotopy_steps=self.warm_homotopy_steps,
-                                      jacobian=_HopfJacobian(self.system))
+                                      jacobian=_HopfJacobian(self.system), predictor=True)
             out = (z[n], z[n + 1], ok)
         else:
             m = self.guess.s.shape[0] + 1
@@ -333,7 +336,7 @@ class WarmStartedSpeed(eqx.Module):
                 z0 = jnp.where(ok_prev, z_prev, _fold_z0(self.guess))
                 p0 = _where_tree(ok_prev, dyn_prev, self.guess.params, params)
                 z, ok = _v_nlin_z(self.system, params, self.guess, self.warm_homotopy_steps,
-                                  z0=z0, params0=p0)
+                                  z0=z0, params0=p0, predictor=True)
             out = (z[m], z[m - 1], ok)
         return out, (jax.lax.stop_gradient(z), jax.lax.stop_gradient(dyn), ok)
 

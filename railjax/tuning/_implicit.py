@@ -17,7 +17,7 @@ from jax.flatten_util import ravel_pytree
 
 
 def implicit_root(residual, z0, params, *, newton=None, max_steps: int = 40, params0=None,
-                  homotopy_steps: int = 0, jacobian=None):
+                  homotopy_steps: int = 0, jacobian=None, predictor: bool = False):
     """Solve `residual(z, params) = 0` from `z0`; differentiable in `params` by the IFT.
 
     **Arguments:**
@@ -41,6 +41,12 @@ def implicit_root(residual, z0, params, *, newton=None, max_steps: int = 40, par
       `z <- z - J(z)^{-1} R(z)` with optimistix's Cauchy termination (step within
       `atol + rtol |z|` and `max |R| < atol`, the tolerances taken from `newton`), and the
       derivative rule uses the same Jacobian.
+    - `predictor`: with `params0`, start each Newton solve from the tangent prediction
+      `z + dz`, `R_z dz = -R_params (params - params_prev)` at the previous root (`z0` at
+      `params0` for the first), instead of from the previous root itself: an Euler-Newton
+      continuation step, whose start is off by O(|params - params_prev|^2) only. For
+      extended systems with small Newton basins (the fold of cycles) this is what lets a
+      solve start from a neighbouring grid point.
 
     **Returns:** `(z, converged)`; `z` is NaN where Newton failed, so a failed point of a
     vmapped sweep is flagged, not silently wrong.
@@ -54,20 +60,42 @@ def implicit_root(residual, z0, params, *, newton=None, max_steps: int = 40, par
         params0 = jax.tree_util.tree_map(
             lambda x: jnp.asarray(x, dtype=float) if isinstance(x, float) else x, params0)
     dyn, static = eqx.partition(params, eqx.is_inexact_array)
-    if params0 is not None and homotopy_steps > 0:
+    dyn_c = jax.lax.stop_gradient(dyn)
+    if params0 is not None:
         dyn0, _ = eqx.partition(params0, eqx.is_inexact_array)
-        dyn_c = jax.lax.stop_gradient(dyn)
+        dyn0 = jax.lax.stop_gradient(dyn0)
+    z0 = jax.lax.stop_gradient(z0)
+    if params0 is not None and homotopy_steps > 0:
 
-        def walk(z, lam):
+        def walk(carry, lam):
+            z, prev = carry
             mid = jax.tree_util.tree_map(lambda a, b: a + lam * (b - a), dyn0, dyn_c)
+            if predictor:
+                z = _predict(residual, jacobian, static, z, prev, mid)
             z_new = _solve(residual, newton, max_steps, static, z, mid, jacobian)
-            return z_new, None
+            return (z_new, mid), None
 
         lams = jnp.arange(1, homotopy_steps + 1, dtype=float) / (homotopy_steps + 1)
-        z0, _ = jax.lax.scan(walk, jax.lax.stop_gradient(z0), lams)
+        (z0, dyn0), _ = jax.lax.scan(walk, (z0, dyn0), lams)
+    if params0 is not None and predictor:
+        z0 = _predict(residual, jacobian, static, z0, dyn0, dyn_c)
     z = _root(residual, newton, max_steps, static, z0, dyn, jacobian)
     ok = jnp.all(jnp.isfinite(z))
     return z, ok
+
+
+def _predict(residual, jacobian, static, z, dyn_from, dyn_to):
+    # Tangent predictor: z + dz with R_z dz = -R_params . (params_to - params_from).
+    p_from = eqx.combine(dyn_from, static)
+    if jacobian is not None:
+        jac = jacobian(z, p_from)[1]
+    else:
+        jac = jax.jacfwd(lambda zz: residual(zz, p_from))(z)
+    delta = jax.tree_util.tree_map(lambda a, b: b - a, dyn_from, dyn_to)
+    _, r_dot = jax.jvp(lambda d: residual(z, eqx.combine(d, static)), (dyn_from,), (delta,))
+    z_pred = z - jnp.linalg.solve(jac, r_dot)
+    # A failed prediction (singular Jacobian, NaN start) falls back to the start itself.
+    return jax.lax.stop_gradient(jnp.where(jnp.all(jnp.isfinite(z_pred)), z_pred, z))
 
 
 def _newton_structured(jacobian, newton, max_steps, z0, params):
