@@ -101,11 +101,10 @@ def bench_map(name, model, p0, single_fn, warm_fn, n, n_loop, batch, rel=0.5):
                     carry=True)
     res["sweep_warm_first_s"] = time.perf_counter() - t0
     res["sweep_warm_ok"] = int(warm.ok.sum())
-    if name == "v_lin":
-        res["sweep_warm_s"] = _median_time(lambda: rj.sweep(
-            warm_fn, p0, (k_x, k_y), axes, batch_size=n, carry=True).outputs)
-    else:  # one run is minutes: the first run's time less its compile is not separable;
-        res["sweep_warm_s"] = res["sweep_warm_first_s"]  # report the first run (upper bound)
+    # Warm: the compiled chunks reused (median of 3 runs for v_lin, one run for v_nlin).
+    res["sweep_warm_s"] = _median_time(lambda: rj.sweep(
+        warm_fn, p0, (k_x, k_y), axes, batch_size=n, carry=True).outputs,
+        3 if name == "v_lin" else 1)
     res["sweep_warm_per_point_s"] = res["sweep_warm_s"] / n**2
     print(f"{name}: warm sweep {res['sweep_warm_s']:.2f} s "
           f"({res['sweep_warm_per_point_s'] * 1e3:.3f} ms/point, first call "
@@ -131,26 +130,36 @@ def bench_map(name, model, p0, single_fn, warm_fn, n, n_loop, batch, rel=0.5):
               f"({res['sweep_per_point_s'] * 1e3:.3f} ms/point), ratio "
               f"{res['ratio_sweep_vs_loop']:.2f}x", flush=True)
 
-    # The warm-started solve in a Python loop, row by row (same algorithm as sweep_warm).
-    warm_first = eqx.filter_jit(lambda a, b: warm_fn(with_xy(a, b), None))
-    warm_next = eqx.filter_jit(lambda a, b, s: warm_fn(with_xy(a, b), s))
+    # The warm-started solve in a Python loop, row by row (same algorithm as sweep_warm). A
+    # lean loop: each call passes only the two swept values, the neighbour's two values and
+    # its solution vector (the parameter PyTree is rebuilt inside the compiled call), so the
+    # per-call dispatch is as small as the loop baseline's.
+    def warm_state(a0, b0, z0, ok0):
+        dyn0, _ = eqx.partition(with_xy(a0, b0), eqx.is_inexact_array)
+        return (z0, dyn0, ok0)
+
+    warm_first = jax.jit(lambda a, b: warm_fn(with_xy(a, b), None))
+    warm_next = jax.jit(lambda a, b, a0, b0, z0, ok0: warm_fn(
+        with_xy(a, b), warm_state(a0, b0, z0, ok0)))
     n_rows = max(2, min(n, int(np.ceil(n_loop / n)) + 1)) if name == "v_lin" else 2
     row_idx = np.arange(n)[: n if name == "v_lin" else min(n, n_loop)]
     states = {}
     for j in row_idx:  # row 0 (compile + homotopy, not timed)
-        _, states[j] = jax.block_until_ready(
+        _, (z, _, ok) = jax.block_until_ready(
             warm_first(jnp.asarray(pts[j, 0]), jnp.asarray(pts[j, 1])))
+        states[j] = (jnp.asarray(pts[j, 0]), jnp.asarray(pts[j, 1]), z, ok)
     i0 = n + row_idx[0]
     jax.block_until_ready(warm_next(jnp.asarray(pts[i0, 0]), jnp.asarray(pts[i0, 1]),
-                                    states[row_idx[0]]))
+                                    *states[row_idx[0]]))
     t0 = time.perf_counter()
     count = 0
     warm_loop_vals = []
     for r in range(1, n_rows):
         for j in row_idx:
             i = r * n + j
-            out, states[j] = jax.block_until_ready(
-                warm_next(jnp.asarray(pts[i, 0]), jnp.asarray(pts[i, 1]), states[j]))
+            a, b = jnp.asarray(pts[i, 0]), jnp.asarray(pts[i, 1])
+            out, (z, _, ok) = jax.block_until_ready(warm_next(a, b, *states[j]))
+            states[j] = (a, b, z, ok)
             warm_loop_vals.append((i, float(out[0])))
             count += 1
     res["loop_warm_points"] = count
@@ -169,25 +178,30 @@ def bench_map(name, model, p0, single_fn, warm_fn, n, n_loop, batch, rel=0.5):
 
     # Gradient cost at an off-nominal point: the full single-point function (homotopy from
     # the nominal point, then the IFT derivative of the last solve).
+    # Two pairs, each with the same dispatch: (a) w.r.t. the two swept values, passed as one
+    # array; (b) w.r.t. every parameter leaf, the parameter PyTree passed (about 100 leaves).
     p_off = with_xy(jnp.asarray(1.2 * kx0), jnp.asarray(0.8 * ky0))
-    val = eqx.filter_jit(lambda p: single_fn(p)[0])
-    grad_all = eqx.filter_jit(jax.grad(lambda p: single_fn(p)[0]))
-    grad_two = jax.jit(jax.grad(lambda ab: single_fn(with_xy(ab[0], ab[1]))[0]))
     ab = jnp.asarray([1.2 * kx0, 0.8 * ky0])
-    jax.block_until_ready(val(p_off))
-    jax.block_until_ready(grad_all(p_off))
-    jax.block_until_ready(grad_two(ab))
+    val_two = jax.jit(lambda ab: single_fn(with_xy(ab[0], ab[1]))[0])
+    grad_two = jax.jit(jax.grad(lambda ab: single_fn(with_xy(ab[0], ab[1]))[0]))
+    val_all = eqx.filter_jit(lambda p: single_fn(p)[0])
+    grad_all = eqx.filter_jit(jax.grad(lambda p: single_fn(p)[0]))
+    for f, arg in ((val_two, ab), (grad_two, ab), (val_all, p_off), (grad_all, p_off)):
+        jax.block_until_ready(f(arg))
     rep = 5 if name == "v_lin" else 3
-    res["eval_s"] = _median_time(lambda: val(p_off), rep)
-    res["grad_all_s"] = _median_time(lambda: grad_all(p_off), rep)
+    res["eval_two_s"] = _median_time(lambda: val_two(ab), rep)
     res["grad_two_s"] = _median_time(lambda: grad_two(ab), rep)
-    res["grad_all_over_eval"] = res["grad_all_s"] / res["eval_s"]
-    res["grad_two_over_eval"] = res["grad_two_s"] / res["eval_s"]
+    res["eval_all_s"] = _median_time(lambda: val_all(p_off), rep)
+    res["grad_all_s"] = _median_time(lambda: grad_all(p_off), rep)
+    res["eval_s"] = res["eval_two_s"]
+    res["grad_two_over_eval"] = res["grad_two_s"] / res["eval_two_s"]
+    res["grad_all_over_eval"] = res["grad_all_s"] / res["eval_all_s"]
     g2 = np.asarray(grad_two(ab))
     res["grad_two_at_off_point"] = g2.tolist()
-    print(f"{name}: eval {res['eval_s'] * 1e3:.2f} ms, grad (all params) "
-          f"{res['grad_all_over_eval']:.2f}x, grad (k_x, k_y) {res['grad_two_over_eval']:.2f}x",
-          flush=True)
+    print(f"{name}: eval {res['eval_two_s'] * 1e3:.2f} ms, grad (k_x, k_y) "
+          f"{res['grad_two_over_eval']:.2f}x; eval (params passed) "
+          f"{res['eval_all_s'] * 1e3:.2f} ms, grad (all params) "
+          f"{res['grad_all_over_eval']:.2f}x", flush=True)
     out = np.asarray(warm.outputs[0])
     res["map"] = np.where(np.isfinite(out), out, np.nan).tolist()
     res["ok_map"] = np.asarray(warm.ok).tolist()
@@ -203,7 +217,7 @@ def main():
     ap.add_argument("--loop", type=int, default=64, help="points in the v_lin loop baseline")
     ap.add_argument("--loop-nlin", type=int, default=4, help="points in the v_nlin loop")
     ap.add_argument("--batch", type=int, default=256, help="chunk of the plain v_lin sweep")
-    ap.add_argument("--warm-homotopy", type=int, default=1,
+    ap.add_argument("--warm-homotopy", type=int, default=0,
                     help="homotopy steps from the neighbour in the warm v_nlin sweep")
     args = ap.parse_args()
     model = rj.vehicles.load("bogie")
@@ -212,7 +226,9 @@ def main():
            "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
            "load_start": _load(), "args": vars(args)}
     t0 = time.perf_counter()
-    cs = rj.critical_speeds(model, v_range=(20.0, 120.0), cycles=args.grid_nlin > 0)
+    # 40 cycle steps pass the first fold (about step 10) with room to spare.
+    cs = rj.critical_speeds(model, v_range=(20.0, 120.0), cycles=args.grid_nlin > 0,
+                            max_steps_cycles=40)
     out["critical_speeds_s"] = time.perf_counter() - t0
     out["v_lin"], out["v_nlin"] = float(cs.v_lin), float(cs.v_nlin)
     print(f"critical_speeds: v_lin={cs.v_lin:.4f} v_nlin={cs.v_nlin:.4f} m/s "

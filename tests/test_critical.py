@@ -159,8 +159,14 @@ def test_tune_reaches_the_analytic_optimum(exact_cs):
 def test_structured_jacobians_equal_jacfwd(exact_cs):
     # The Hopf and fold-of-cycles Jacobians assembled from one forward pass over (u, p)
     # equal jacfwd of the whole extended residual, away from the root too.
-    from railjax.tuning._critical import (_CycleFoldJacobian, _CycleFoldSystem, _fold_z0,
-                                          _HopfJacobian, _HopfSystem, _hopf_z0)
+    from railjax.tuning._critical import (
+        _CycleFoldJacobian,
+        _CycleFoldSystem,
+        _fold_z0,
+        _hopf_z0,
+        _HopfJacobian,
+        _HopfSystem,
+    )
 
     problem, cs = exact_cs
     where = problem.speed

@@ -75,6 +75,17 @@ def test_sharded_sweep_on_four_host_devices_equals_unsharded():
         b = rj.sweep(branch_folds, params, lambda p: p["c"], cs, batch_size=8, shard=False)
         np.testing.assert_allclose(a.outputs, b.outputs, atol=1e-12)
         np.testing.assert_allclose(a.outputs, 2 / 3 - np.asarray(cs), atol=1e-10)
+        # carry=True: states passed lane by lane between sharded chunks.
+        def cum(p, state):
+            total = (0.0 if state is None else state) + p["c"]
+            return total, total
+        grid = jnp.arange(12.0)
+        c1 = rj.sweep(cum, params, lambda p: p["c"], grid, batch_size=4, carry=True)
+        c2 = rj.sweep(cum, params, lambda p: p["c"], grid, batch_size=4, carry=True,
+                      shard=False)
+        expect = np.cumsum(np.asarray(grid).reshape(3, 4), axis=0).ravel()
+        np.testing.assert_allclose(c1.outputs, expect)
+        np.testing.assert_allclose(c2.outputs, expect)
         print("SHARDED-OK", a.outputs.shape)
     """)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
