@@ -26,7 +26,7 @@ class TuneResult:
     **Fields:** `params` (tuned), `values` (the tuned parameters, in order), `objective` and
     `initial_objective`, `model` (a copy of the model with the tuned parameters), `recheck`
     (the `CriticalSpeeds` of the full continuation at the optimum, or None), `steps`,
-    `result` (optimistix's result message).
+    `result` ("successful", or optimistix's result message).
     """
 
     params: object
@@ -99,4 +99,6 @@ def tune(model, objective, *, where, bounds, max_steps: int = 30, rtol: float = 
         recheck = critical_speeds(tuned_model, v_range=recheck_range, **(recheck_kwargs or {}))
     return TuneResult(params=params, values=tuple(float(t) for t in theta), objective=best,
                       initial_objective=initial, model=tuned_model, recheck=recheck,
-                      steps=int(sol.stats["num_steps"]), result=str(sol.result))
+                      steps=int(sol.stats["num_steps"]),
+                      result=("successful" if sol.result == optx.RESULTS.successful
+                              else str(sol.result)))
