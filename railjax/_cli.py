@@ -773,7 +773,10 @@ def main(argv=None) -> int:
         if not args.no_kernel_store:
             from ._kernels import use_kernel_store
 
-            use_kernel_store(args.kernel_store)
+            try:
+                use_kernel_store(args.kernel_store)
+            except OSError as e:  # a read-only home, say: run without a store
+                _echo(f"{_PROG}: note: no kernel store ({e}); compiling afresh", err=True)
         return args.run(args)
     except UserError as e:
         if debug:
