@@ -124,6 +124,8 @@ def run_model(name, args):
     cb = rj.continue_cycles(f, h, eq_params, where, p_span=(c_lo, c_hi), flow=flow,
                             ds=args.ds, ds_max=args.ds_max, max_steps=args.max_steps,
                             amplitude=args.amplitude or cfg.get("amplitude"),
+                            events=() if args.no_locate else
+                            ("fold", "period_doubling", "neimark_sacker", "branch_point"),
                             callback=callback, checkpoint=ckpt)
     t_cyc = time.perf_counter() - t_start
     p_c = np.asarray(cb.p)
@@ -154,6 +156,16 @@ def run_model(name, args):
           f"{out['cycles']['newton_iterations']} Newton its, {t_cyc:.1f} s, "
           f"p in [{np.min(p_c):.3f}, {np.max(p_c):.3f}], {hopf_type}; special: "
           + ", ".join(f"{s.kind} {s.p:.4f}" for s in cb.special_points), flush=True)
+    # Turning points read off the branch (no extended system): the vertex of the parabola
+    # p(a) through the three points around each local minimum of p, a = max |y_ws1|.
+    turns = []
+    for i in range(1, len(p_c) - 1):
+        if p_c[i] <= p_c[i - 1] and p_c[i] <= p_c[i + 1]:
+            c2, c1, c0 = np.polyfit(amp[i - 1:i + 2], p_c[i - 1:i + 2], 2)
+            a_v = -c1 / (2 * c2) if c2 != 0 else amp[i]
+            turns.append({"index": i, "p_vertex": float(c0 + c1 * a_v + c2 * a_v**2),
+                          "amplitude_mm": 1e3 * float(a_v), "p_min_point": float(p_c[i])})
+    out["cycles"]["turning_points_from_branch"] = turns
     below = [s for s in folds if s.p < h.p]
     if below:
         fold = below[0]
@@ -174,6 +186,13 @@ def run_model(name, args):
     elif hopf_type == "supercritical":
         out["v_nlin_m_s"] = h.p
         out["note"] = "supercritical Hopf point: no fold below v_lin"
+    elif turns:
+        t = min(turns, key=lambda t: t["p_vertex"])
+        out["v_nlin_m_s"], out["v_nlin_km_h"] = t["p_vertex"], 3.6 * t["p_vertex"]
+        out["fold_amplitude_mm"] = t["amplitude_mm"]
+        out["note"] = ("v_nlin from the branch's lowest turning point (parabola through three "
+                       "points), not located on the fold system" +
+                       (" (--no-locate)" if args.no_locate else ""))
     else:
         out["v_nlin_m_s"] = None
         out["note"] = "no converged fold of cycles below v_lin in the computed part"
@@ -186,6 +205,7 @@ def run_model(name, args):
         ramp = rj.vehicles.ramp_down(rj.vehicles.load(name), v_start, args.ramp_stop or v_lo,
                                      dv=args.ramp_dv, dwell=args.ramp_dwell, settle=5.0,
                                      kick=args.ramp_kick, decay_ratio=args.ramp_decay_ratio,
+                                     threshold=args.ramp_threshold,
                                      flow=rflow, progress=args.verbose)
         t_r = time.perf_counter() - t0
         speeds = np.asarray(ramp.speeds)
@@ -195,6 +215,7 @@ def run_model(name, args):
             "flow": {"solver": args.ramp_flow, "rtol": 1e-6, "atol": 1e-9},
             "v_start": v_start, "dv": args.ramp_dv, "dwell_s": args.ramp_dwell,
             "kick_m": args.ramp_kick, "decay_ratio": args.ramp_decay_ratio,
+            "threshold_m": args.ramp_threshold,
             "speeds": speeds.tolist(),
             "amplitudes_mm": (1e3 * np.asarray(ramp.amplitudes)).tolist(),
             "sustained": sustained.tolist(), "lowest_sustained_m_s": _num(vc),
@@ -219,9 +240,11 @@ def plot(name, model_names, eq, cb, out, path):
     rj.plotting.plot_bifurcation_diagram(ax, eq, cb, state="y_ws1", state_names=model_names)
     if "ramp_down" in out:
         r = out["ramp_down"]
-        ax.plot(r["speeds"], r["amplitudes_mm"], "x", color="tab:red",
-                label="ramp-down (simulation)")
-        ax.legend(fontsize=8, loc="upper left")
+        (ramp,) = ax.plot(r["speeds"], r["amplitudes_mm"], "x", color="tab:red",
+                          label="ramp-down (simulation)")
+        old = ax.get_legend()
+        handles = list(old.legend_handles) if old else []
+        ax.legend(handles=[*handles, ramp], fontsize=8, loc="upper left")
     ax.set_title(f"{name}: bifurcation diagram")
     if cb is not None:
         rj.plotting.plot_multipliers(axes[0, 1], cb)
@@ -248,6 +271,9 @@ def main(argv=None):
     ap.add_argument("--budget", type=float, default=3600.0,
                     help="wall seconds for the cycle continuation (stops after that step)")
     ap.add_argument("--checkpoint-dir", default=None)
+    ap.add_argument("--no-locate", action="store_true",
+                    help="skip locating special points of cycles (the fold system's nested "
+                         "forward-mode compile is the slowest part for the coach)")
     ap.add_argument("--ramp", action="store_true", help="also run rj.ramp_down")
     ap.add_argument("--ramp-flow", choices=("tsit5", "kvaerno5"), default="kvaerno5")
     ap.add_argument("--ramp-start", type=float, default=None)
@@ -255,6 +281,9 @@ def main(argv=None):
     ap.add_argument("--ramp-dv", type=float, default=1.0)
     ap.add_argument("--ramp-dwell", type=float, default=3.0)
     ap.add_argument("--ramp-kick", type=float, default=5e-3)
+    ap.add_argument("--ramp-threshold", type=float, default=5e-5,
+                    help="m; rj.ramp_down's default 5e-4 is above the S1002 models' hunting "
+                         "amplitudes near the fold (0.2-0.4 mm)")
     ap.add_argument("--ramp-decay-ratio", type=float, default=0.95,
                     help="see rj.ramp_down; lower it when the approach to a smaller stable "
                          "cycle is slow compared with the dwell")
