@@ -35,10 +35,14 @@ class Located(eqx.Module):
 
 
 def _solve(fn, z0, newton: optx.Newton, max_steps: int):
-    # railjax's Newton (one derivative pass per iteration, see `_newton.py`) with the
-    # tolerances of `newton`. The precision is the residual at the last linearisation point,
-    # one converged Newton step before the solution: an upper bound.
-    sol = _newton(fn, z0, rtol=newton.rtol, atol=newton.atol, max_steps=max_steps)
+    # railjax's Newton (one derivative pass per iteration, see `_newton.py`) with the step
+    # tolerances of `newton`. The residual bound is at least 1e-9: models whose terms are
+    # large (forces of 1e5 N over masses) or tabulated (contact splines) have a rounding
+    # floor of the extended residual near 1e-12, below a 1e-12 `atol`, while the step test
+    # alone already means Newton has converged quadratically. The precision is the residual
+    # at the last linearisation point, one converged step before the solution: an upper bound.
+    sol = _newton(fn, z0, rtol=newton.rtol, atol=newton.atol, max_steps=max_steps,
+                  f_atol=max(newton.atol, 1e-9))
     res = jnp.max(jnp.abs(sol.f))
     ok = sol.converged & jnp.all(jnp.isfinite(sol.value))
     return sol.value, ok, res

@@ -43,12 +43,15 @@ def value_and_jacfwd(fn, z):
     return y, jac
 
 
-def newton(fn, z0: Array, *, rtol: float, atol: float, max_steps: int) -> NewtonSolution:
+def newton(fn, z0: Array, *, rtol: float, atol: float, max_steps: int,
+           f_atol: float | None = None) -> NewtonSolution:
     """Solve `fn(z) = 0` from `z0`, `fn(z)` of the shape and dtype of `z`; never raises.
 
     A singular Jacobian or a non-finite residual stops the iteration with
-    `converged = False` and `value` at the last finite iterate.
+    `converged = False` and `value` at the last finite iterate. `f_atol` (default `atol`)
+    is the bound on `max |F|` in the termination test.
     """
+    f_atol = atol if f_atol is None else f_atol
     z0 = jnp.asarray(z0)
     m = z0.shape[0]
     f0 = jnp.zeros((m,), z0.dtype)  # square: `fn(z)` has the shape of `z`
@@ -66,7 +69,7 @@ def newton(fn, z0: Array, *, rtol: float, atol: float, max_steps: int) -> Newton
         z_new = z - dz
         finite = jnp.all(jnp.isfinite(z_new))
         small = jnp.max(jnp.abs(dz) / (atol + rtol * jnp.abs(z_new))) < 1.0
-        converged = finite & small & (jnp.max(jnp.abs(f)) < atol)
+        converged = finite & small & (jnp.max(jnp.abs(f)) < f_atol)
         return (k + 1, jnp.where(finite, z_new, z), f, jac, converged, ~finite)
 
     init = (jnp.zeros((), i32), z0, f0, jac0, jnp.asarray(False), jnp.asarray(False))

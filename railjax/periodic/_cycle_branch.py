@@ -372,7 +372,8 @@ def continue_cycles(
       atol=1e-12)`; pass an implicit one, `Flow(rtol=1e-10, atol=1e-12)`, for stiff models).
     - `amplitude`: for a Hopf start, the amplitude (max-norm over the state) of the first
       predicted cycle. Default: the normal form's amplitude 1 % of `p_span` away from the
-      Hopf point, capped at `0.01 * max(1, |u*|)`.
+      Hopf point, capped at `0.01 * max(1, |u*|)`; if that first cycle cannot be corrected,
+      10 and 100 times smaller ones are tried.
     - `ds`, `ds_max`, `max_steps`, `direction`, `algorithm`: as in `continue_equilibria`;
       `direction` defaults to away from the Hopf point, else to increasing `p`.
     - `u_scale`, `p_scale`: arclength scaling (defaults: ten times the start cycle's
@@ -392,43 +393,57 @@ def continue_cycles(
     if p_span.shape != (2,) or p_span[0] >= p_span[1]:
         raise ValueError(f"p_span must be (p_min, p_max) with p_min < p_max, got {p_span}")
     check_lens(params, where)
-    if isinstance(start, Cycle):
-        s0, t0 = start.y0, start.period
-        section = start.section if section is None else section
-        flow = start.flow if flow is None else flow
-        p0 = float(where(params))
-        side = 1 if direction is None else direction
-        amp0 = float(np.max(np.asarray(start.amplitude)))
-        tangent = None
-    elif isinstance(start, SpecialPoint):
-        s0, t0, p0, hop_section, side, tangent = _hopf_start(f, start, params, where, p_span,
-                                                              amplitude)
-        section = hop_section if section is None else section
-        side = side if direction is None else direction
-        amp0 = float(np.max(np.abs(np.asarray(s0) - np.asarray(start.y)))) or 1.0
-    else:
-        raise ValueError(f"start must be a Cycle or a Hopf SpecialPoint, got {type(start)}")
     if flow is None:
         # Explicit by default: shooting integrates one period many times, and Tsit5 costs
         # ~100x less per step than Kvaerno5 here; pass `flow=rj.Flow()` for stiff models.
-        flow = Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
-    if isinstance(start, Cycle) and not (p_span[0] <= p0 <= p_span[1]):
-        raise ValueError(f"the start parameter {p0} lies outside p_span {tuple(p_span)}")
-    section.check_index(int(np.shape(s0)[0]))
-    u0 = jnp.asarray(np.concatenate([np.asarray(s0, dtype=float),
-                                     np.asarray(t0, dtype=float).reshape(1)]))
-    params = eqx.tree_at(where, params, jnp.asarray(np.float64(p0)))
-    problem = CycleProblem(f, params, StableLens(where), section, flow)
-    if algorithm is None:
-        algorithm = PALC(
-            corrector=optx.Newton(rtol=1e-9, atol=1e-9),
-            stepsize=NewtonCountStepSize(ds=ds, ds_min=1e-6 * ds, ds_max=ds_max),
-            u_scale=u_scale if u_scale is not None else 10.0 * max(amp0, 1e-12),
-            p_scale=p_scale if p_scale is not None else float(p_span[1] - p_span[0]) / 10,
-        )
-    raw = continuation(problem, algorithm, u0, jnp.asarray(np.float64(p0)), p_span=p_span,
-                       max_steps=max_steps, direction=side, callback=callback,
-                       progress=progress, tangent=tangent, checkpoint=checkpoint)
+        flow = Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12) if not isinstance(start, Cycle) \
+            else start.flow
+    if not isinstance(start, (Cycle, SpecialPoint)):
+        raise ValueError(f"start must be a Cycle or a Hopf SpecialPoint, got {type(start)}")
+    user_algorithm = algorithm
+
+    def attempt(amplitude):
+        if isinstance(start, Cycle):
+            s0, t0 = start.y0, start.period
+            sec = start.section if section is None else section
+            p0 = float(where(params))
+            side = 1 if direction is None else direction
+            amp0 = float(np.max(np.asarray(start.amplitude)))
+            tangent = None
+            if not (p_span[0] <= p0 <= p_span[1]):
+                raise ValueError(f"the start parameter {p0} lies outside p_span {tuple(p_span)}")
+        else:
+            s0, t0, p0, hop_section, side, tangent = _hopf_start(f, start, params, where,
+                                                                  p_span, amplitude)
+            sec = hop_section if section is None else section
+            side = side if direction is None else direction
+            amp0 = float(np.max(np.abs(np.asarray(s0) - np.asarray(start.y)))) or 1.0
+        sec.check_index(int(np.shape(s0)[0]))
+        u0 = jnp.asarray(np.concatenate([np.asarray(s0, dtype=float),
+                                         np.asarray(t0, dtype=float).reshape(1)]))
+        par = eqx.tree_at(where, params, jnp.asarray(np.float64(p0)))
+        problem = CycleProblem(f, par, StableLens(where), sec, flow)
+        alg = user_algorithm
+        if alg is None:
+            alg = PALC(
+                corrector=optx.Newton(rtol=1e-9, atol=1e-9),
+                stepsize=NewtonCountStepSize(ds=ds, ds_min=1e-6 * ds, ds_max=ds_max),
+                u_scale=u_scale if u_scale is not None else 10.0 * max(amp0, 1e-12),
+                p_scale=p_scale if p_scale is not None else float(p_span[1] - p_span[0]) / 10,
+            )
+        raw = continuation(problem, alg, u0, jnp.asarray(np.float64(p0)), p_span=p_span,
+                           max_steps=max_steps, direction=side, callback=callback,
+                           progress=progress, tangent=tangent, checkpoint=checkpoint)
+        return raw, problem, alg, sec, u0, p0, amp0
+
+    raw, problem, algorithm, section, u0, p0, amp0 = attempt(amplitude)
+    if int(raw.num_points) == 0 and isinstance(start, SpecialPoint) and amplitude is None:
+        # The default first cycle may lie where the normal form no longer holds (no
+        # Lyapunov coefficient, or an early flange contact): try smaller ones.
+        for factor in (0.1, 0.01):
+            raw, problem, algorithm, section, u0, p0, _ = attempt(factor * amp0)
+            if int(raw.num_points) > 0:
+                break
     k = int(raw.num_points)
     if k == 0:
         raise ValueError(
