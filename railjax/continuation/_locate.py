@@ -34,7 +34,7 @@ class Located(eqx.Module):
     precision: Array  # max-norm of the extended residual at the solution
 
 
-def _solve(fn, z0, newton: optx.Newton, max_steps: int):
+def _solve(fn, z0, newton: optx.Newton, max_steps: int, value_and_jac=None):
     # railjax's Newton (one derivative pass per iteration, see `_newton.py`) with the step
     # tolerances of `newton`. The residual bound is at least 1e-9: models whose terms are
     # large (forces of 1e5 N over masses) or tabulated (contact splines) have a rounding
@@ -42,7 +42,7 @@ def _solve(fn, z0, newton: optx.Newton, max_steps: int):
     # alone already means Newton has converged quadratically. The precision is the residual
     # at the last linearisation point, one converged step before the solution: an upper bound.
     sol = _newton(fn, z0, rtol=newton.rtol, atol=newton.atol, max_steps=max_steps,
-                  f_atol=max(newton.atol, 1e-9))
+                  f_atol=max(newton.atol, 1e-9), value_and_jac=value_and_jac)
     res = jnp.max(jnp.abs(sol.f))
     ok = sol.converged & jnp.all(jnp.isfinite(sol.value))
     return sol.value, ok, res
@@ -64,8 +64,25 @@ def locate_fold(problem: AbstractContinuationProblem, u0, p0, v0, *,
         g, g_u_v = jax.jvp(lambda uu: problem.residual(uu, p), (u,), (v,))
         return jnp.concatenate([g, g_u_v, (jnp.dot(c, v) - 1.0)[None]])
 
+    def value_and_jac(z):
+        # One forward pass over (u, p) (m + 1 tangents) of g = (G, G_u v) gives [G_u, G_p]
+        # and d(G_u v)/d(u, p); the v-columns are G_u again. A dense jacfwd would push
+        # 2m + 1 tangents through the second-order derivative (for a shooting residual,
+        # the variational equations of the variational equations).
+        v = z[m + 1:]
+
+        def g(x):
+            r, rv = jax.jvp(lambda uu: problem.residual(uu, x[m]), (x[:m],), (v,))
+            return jnp.concatenate([r, rv])
+
+        y, gj = value_and_jacfwd(g, z[:m + 1])  # (2m,), (2m, m + 1)
+        v_cols = jnp.concatenate([jnp.zeros((m, m), z.dtype), gj[:m, :m]])
+        last = jnp.concatenate([jnp.zeros((m + 1,), z.dtype), c])
+        jac = jnp.concatenate([jnp.concatenate([gj, v_cols], axis=1), last[None]])
+        return jnp.concatenate([y, (jnp.dot(c, v) - 1.0)[None]]), jac
+
     z0 = jnp.concatenate([u0, p0[None], v0 / jnp.dot(c, v0)])
-    z, ok, res = _solve(fn, z0, newton, max_steps)
+    z, ok, res = _solve(fn, z0, newton, max_steps, value_and_jac)
     return Located(u=z[:m], p=z[m], extra=z[m + 1:], converged=ok, precision=res)
 
 

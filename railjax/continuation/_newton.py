@@ -15,6 +15,8 @@ is `z_k - dz`; `f` and `jac` are `F` and `F'` at `z_k`, one converged step (at m
 `atol + rtol |z|`) away.
 """
 
+import functools
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -44,14 +46,17 @@ def value_and_jacfwd(fn, z):
 
 
 def newton(fn, z0: Array, *, rtol: float, atol: float, max_steps: int,
-           f_atol: float | None = None) -> NewtonSolution:
+           f_atol: float | None = None, value_and_jac=None) -> NewtonSolution:
     """Solve `fn(z) = 0` from `z0`, `fn(z)` of the shape and dtype of `z`; never raises.
 
     A singular Jacobian or a non-finite residual stops the iteration with
     `converged = False` and `value` at the last finite iterate. `f_atol` (default `atol`)
-    is the bound on `max |F|` in the termination test.
+    is the bound on `max |F|` in the termination test. `value_and_jac(z) -> (F, F')` replaces
+    the dense forward pass where the Jacobian has structure worth using.
     """
     f_atol = atol if f_atol is None else f_atol
+    if value_and_jac is None:
+        value_and_jac = functools.partial(value_and_jacfwd, fn)
     z0 = jnp.asarray(z0)
     m = z0.shape[0]
     f0 = jnp.zeros((m,), z0.dtype)  # square: `fn(z)` has the shape of `z`
@@ -64,7 +69,7 @@ def newton(fn, z0: Array, *, rtol: float, atol: float, max_steps: int,
 
     def body(c):
         k, z, _, _, _, _ = c
-        f, jac = value_and_jacfwd(fn, z)
+        f, jac = value_and_jac(z)
         dz = jnp.linalg.solve(jac, f)
         z_new = z - dz
         finite = jnp.all(jnp.isfinite(z_new))
