@@ -1,55 +1,45 @@
 """railjax: differentiable continuation and bifurcation analysis in JAX, for railway vehicles."""
 
 from . import contact as contact
-from . import mechanics as mechanics, vehicles as vehicles
-from . import io as io, plotting as plotting
-from ._kernels import (
-    clear_kernel_store as clear_kernel_store,
-    disable_kernel_store as disable_kernel_store,
-    use_kernel_store as use_kernel_store,
-)
+from . import io as io
+from . import mechanics as mechanics
+from . import plotting as plotting
+from . import vehicles as vehicles
+from ._kernels import clear_kernel_store as clear_kernel_store
+from ._kernels import disable_kernel_store as disable_kernel_store
+from ._kernels import use_kernel_store as use_kernel_store
 from ._misc import check_float64 as check_float64
 from ._results import RESULTS as RESULTS
-from .continuation import (
-    PALC as PALC,
-    AbstractContinuationProblem as AbstractContinuationProblem,
-    EquilibriumBranch as EquilibriumBranch,
-    EquilibriumProblem as EquilibriumProblem,
-    NewtonCountStepSize as NewtonCountStepSize,
-    SpecialPoint as SpecialPoint,
-    continuation as continuation,
-    continuation_scan as continuation_scan,
-    continue_equilibria as continue_equilibria,
-    continue_equilibria_scan as continue_equilibria_scan,
-)
-from .periodic import (
-    Cycle as Cycle,
-    CycleProblem as CycleProblem,
-    Flow as Flow,
-    PoincareSection as PoincareSection,
-    find_cycle as find_cycle,
-)
-from .periodic._cycle_branch import (
-    CycleBranch as CycleBranch,
-    CycleSpecialPoint as CycleSpecialPoint,
-    continue_cycles as continue_cycles,
-)
-
+from .continuation import PALC as PALC
+from .continuation import AbstractContinuationProblem as AbstractContinuationProblem
+from .continuation import EquilibriumBranch as EquilibriumBranch
+from .continuation import EquilibriumProblem as EquilibriumProblem
+from .continuation import NewtonCountStepSize as NewtonCountStepSize
+from .continuation import SpecialPoint as SpecialPoint
+from .continuation import continuation as continuation
+from .continuation import continuation_scan as continuation_scan
+from .continuation import continue_equilibria as continue_equilibria
+from .continuation import continue_equilibria_scan as continue_equilibria_scan
+from .periodic import Cycle as Cycle
+from .periodic import CycleProblem as CycleProblem
+from .periodic import Flow as Flow
+from .periodic import PoincareSection as PoincareSection
+from .periodic import find_cycle as find_cycle
+from .periodic._cycle_branch import CycleBranch as CycleBranch
+from .periodic._cycle_branch import CycleSpecialPoint as CycleSpecialPoint
+from .periodic._cycle_branch import continue_cycles as continue_cycles
+from .sweeps import SweepResult as SweepResult
+from .sweeps import sweep as sweep
+from .tuning import CriticalSpeeds as CriticalSpeeds
+from .tuning import FoldGuess as FoldGuess
+from .tuning import HopfGuess as HopfGuess
+from .tuning import Problem as Problem
+from .tuning import TuneResult as TuneResult
+from .tuning import critical_speeds as critical_speeds
+from .tuning import implicit_root as implicit_root
+from .tuning import linear_critical_speed as linear_critical_speed
+from .tuning import nonlinear_critical_speed as nonlinear_critical_speed
+from .tuning import tune as tune
 from .vehicles import simulate as simulate
-
-from .tuning import (
-    CriticalSpeeds as CriticalSpeeds,
-    FoldGuess as FoldGuess,
-    HopfGuess as HopfGuess,
-    Problem as Problem,
-    critical_speeds as critical_speeds,
-    implicit_root as implicit_root,
-    linear_critical_speed as linear_critical_speed,
-    nonlinear_critical_speed as nonlinear_critical_speed,
-    TuneResult as TuneResult,
-    tune as tune,
-)
-
-from .sweeps import SweepResult as SweepResult, sweep as sweep
 
 __version__ = "0.1.0"

@@ -9,12 +9,11 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 import pytest
+from helpers import hopf_cartesian, subcritical_params
 
 import railjax as rj
 from railjax import _kernels
 from railjax.continuation._newton import newton
-
-from helpers import hopf_cartesian, subcritical_params
 
 
 def _mu(p):
