@@ -358,7 +358,8 @@ class Kernel:
             with _checks_as_nan():
                 exported = jax.export.export(jax.jit(flat))(*leaves)
             blob = _dumps((exported.serialize(), out_tree_box[0]))
-        except (NotImplementedError, TypeError, ValueError, pickle.PicklingError) as e:
+        except (NotImplementedError, TypeError, ValueError, ImportError,
+                pickle.PicklingError) as e:
             self.unexportable.add(key)
             warnings.warn(f"railjax: kernel {self.name!r} cannot be stored ({e}); it is "
                           "compiled in every process", stacklevel=3)
