@@ -304,6 +304,7 @@ class Kernel:
         self.name = name or fn.__name__
         self.jitted = eqx.filter_jit(fn)
         self.loaded = {}
+        self.keys = {}
         self.unexportable = set()
         functools.update_wrapper(self, fn)
         _KERNELS.append(self)
@@ -318,12 +319,32 @@ class Kernel:
         fp.add([(x.shape, str(x.dtype), bool(getattr(x, "weak_type", False))) for x in leaves])
         return fp.digest()
 
+    def _cached_key(self, static, in_tree, leaves) -> str:
+        # Fingerprinting walks the model's code and closure arrays (~2 ms for a contact-table
+        # bogie): once per configuration, not once per continuation step. The memo is keyed
+        # on the static objects' identities and holds them, so an id is never reused while
+        # its entry lives (the same rule as `jax.jit`'s cache on static arguments).
+        static_leaves, static_tree = jax.tree_util.tree_flatten(static)
+        avals = tuple((x.shape, str(x.dtype), bool(getattr(x, "weak_type", False)))
+                      for x in leaves)
+        try:
+            memo = (static_tree, tuple(map(id, static_leaves)), in_tree, avals)
+            hit = self.keys.get(memo)
+        except TypeError:  # an unhashable static node: no memo
+            return self._key(static, in_tree, leaves)
+        if hit is None:
+            if len(self.keys) > 256:
+                self.keys.clear()
+            hit = (self._key(static, in_tree, leaves), static_leaves)
+            self.keys[memo] = hit
+        return hit[0]
+
     def __call__(self, *args, **kwargs):
         if _STORE["dir"] is None:
             return self.jitted(*args, **kwargs)
         dyn, static = eqx.partition((args, kwargs), eqx.is_array)
         leaves, in_tree = jax.tree_util.tree_flatten(dyn)
-        key = self._key(static, in_tree, leaves)
+        key = self._cached_key(static, in_tree, leaves)
         if key in self.unexportable:
             return self.jitted(*args, **kwargs)
         entry = self.loaded.get(key)

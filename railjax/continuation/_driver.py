@@ -41,20 +41,14 @@ def _record(state: ContinuationState):
     return (state.u, state.p, state.tau, state.observed, state.tests, state.num_newton, state.ds)
 
 
-def _empty_buffers(state: ContinuationState, size: int):
+def _empty_buffers(state: ContinuationState, size: int, xp=jnp):
+    """NaN (or -1) buffers for `size` points; `xp=np` builds them on the host, where eager
+    `jnp.full` would compile one small program per leaf shape."""
+
     def buf(x):
-        x = jnp.asarray(x)
-        fill = jnp.nan if jnp.issubdtype(x.dtype, jnp.inexact) else -1
-        return jnp.full((size,) + x.shape, fill, dtype=x.dtype)
-
-    return jax.tree_util.tree_map(buf, _record(state))
-
-
-def _empty_host_buffers(state: ContinuationState, size: int):
-    def buf(x):
-        x = np.asarray(x)
-        fill = np.nan if np.issubdtype(x.dtype, np.inexact) else -1
-        return np.full((size,) + x.shape, fill, dtype=x.dtype)
+        x = xp.asarray(x)
+        fill = xp.nan if xp.issubdtype(x.dtype, xp.inexact) else -1
+        return xp.full((size,) + x.shape, fill, dtype=x.dtype)
 
     return jax.tree_util.tree_map(buf, _record(state))
 
@@ -161,7 +155,7 @@ def continuation(
         if bar is not None:
             bar.close()
     num_points = len(records)
-    template = _empty_host_buffers(state, size)
+    template = _empty_buffers(state, size, xp=np)
     if num_points:
         stacked = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *records)
         buffers = jax.tree_util.tree_map(
