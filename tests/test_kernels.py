@@ -145,8 +145,16 @@ _CHILD = textwrap.dedent("""
 def test_second_process_loads_the_kernels(tmp_path):
     here = os.path.dirname(__file__)
     env = {**os.environ, "JAX_PLATFORMS": "cpu"}
-    outs = [subprocess.run([sys.executable, "-c", _CHILD, str(tmp_path), here], env=env,
-                           capture_output=True, text=True, check=True).stdout.split()
-            for _ in range(2)]
-    assert outs[0][0] == outs[1][0]
-    assert float(outs[1][1]) < float(outs[0][1])
+
+    def run():
+        out = subprocess.run([sys.executable, "-c", _CHILD, str(tmp_path), here], env=env,
+                             capture_output=True, text=True, check=True).stdout.split()
+        return out[0], sorted(p.name for p in tmp_path.glob("*.kernel"))
+
+    first, files = run()
+    assert any(n.startswith("_step-") for n in files)
+    second, files_after = run()
+    # The second process found every kernel under the same key (none written anew) and
+    # computed the same branch from them.
+    assert files_after == files
+    assert second == first
