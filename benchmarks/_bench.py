@@ -14,9 +14,15 @@ HERE = pathlib.Path(__file__).parent
 
 
 def v_lin(name):
-    """The linear critical speed from `results/diagrams_<name>.json` (m/s)."""
-    with open(HERE / "results" / f"diagrams_{name}.json") as fh:
-        return float(json.load(fh)["v_lin_m_s"])
+    """The linear critical speed (m/s) from `results/diagrams_<name>.json`, or for coach-3d
+    and train-2 from `results/coach3d_vlin*.json` (`coach3d_vlin.py`)."""
+    diagrams = HERE / "results" / f"diagrams_{name}.json"
+    if diagrams.exists():
+        with open(diagrams) as fh:
+            return float(json.load(fh)["v_lin_m_s"])
+    suffix = "" if name == "coach-3d" else f"_{name}"
+    with open(HERE / "results" / f"coach3d_vlin{suffix}.json") as fh:
+        return float(json.load(fh)["variants"][name]["v_lin_m_s"])
 
 
 def timed(fn, *args, repeats):

@@ -5,15 +5,20 @@ A short branch of the hunting cycles of `bogie-s1002` (n = 12), optionally of `c
 critical speed (the centred equilibrium perturbed along the leading unstable eigenvector,
 `--amplitude` of lateral motion of the leading wheelset, `--transient` seconds), with
 `rj.Flow(Tsit5, rtol 1e-10, atol 1e-12)` and no special points located. The same PALC
-settings as `continue_cycles`' default with each corrector Jacobian rule:
-`Chord()` (the default on `CycleProblem`), `Chord(broyden=True)` and `FullNewton()`.
+settings as `continue_cycles`' default with each corrector Jacobian rule (`--rules`):
+`chord` (`Chord(broyden=False)`), `broyden` (`Chord()`, the default on `CycleProblem`) and
+`newton` (`FullNewton()`), and the Jacobian flow `continue_cycles` picks (`--jacobian-flow
+auto`: 100x looser tolerances above 20 states) or `flow` itself (`same`).
 For every run, first call (compilation included) and warm (the same call again): points,
 wall time per point, Jacobians (monodromies) per point, primal residuals (chord iterations)
-per point, the parameter range covered, and the time of one dense monodromy and of one
-primal flow at the start cycle for scale.
+per point, the parameter range covered; at the start cycle for scale: one primal flow, one
+dense monodromy (at `flow`), one corrector Newton iteration (residual and Jacobian as the
+run evaluates them) and one residual. Models: any of `rj.vehicles` whose `v_lin` is in
+`results/` (`_bench.v_lin`), e.g. `coach-3d` and `train-2`.
 
     python benchmarks/cycle_branch_cost.py                   # -> results/cycle_branch_cost.json
     python benchmarks/cycle_branch_cost.py --models bogie-s1002 coach --max-steps 12
+    python benchmarks/cycle_branch_cost.py --models coach-3d train-2 --rules broyden --no-warm
 """
 
 import argparse
@@ -39,6 +44,8 @@ from _bench import hunting_start, v_lin  # noqa: E402
 
 import railjax as rj  # noqa: E402
 from railjax.continuation import Chord, FullNewton  # noqa: E402
+from railjax.periodic import CycleProblem  # noqa: E402
+from railjax.periodic._cycle_branch import jacobian_flow_for  # noqa: E402
 
 HERE = pathlib.Path(__file__).parent
 RESULTS = HERE / "results" / "cycle_branch_cost.json"
@@ -64,7 +71,7 @@ def timed(fn, repeats=3):
     return statistics.median(runs)
 
 
-def run_branch(f, cyc, params, where, span, rule, max_steps, amp0):
+def run_branch(f, cyc, params, where, span, rule, max_steps, amp0, jacobian_flow):
     alg = rj.PALC(
         corrector=optx.Newton(rtol=1e-9, atol=1e-9),
         stepsize=rj.NewtonCountStepSize(ds=0.1, ds_min=1e-7, ds_max=1.0),
@@ -77,7 +84,8 @@ def run_branch(f, cyc, params, where, span, rule, max_steps, amp0):
 
     t0 = time.perf_counter()
     cb = rj.continue_cycles(f, cyc, params, where, p_span=span, algorithm=alg,
-                            max_steps=max_steps, events=(), callback=count)
+                            max_steps=max_steps, events=(), callback=count,
+                            jacobian_flow=jacobian_flow)
     wall = time.perf_counter() - t0
     k = int(cb.num_points)
     jacs = np.asarray(cb.newton_iterations[:k])
@@ -120,13 +128,28 @@ def measure(name, args, flow):
     jax.block_until_ready(mono(y, params))
     row["primal_flow_s"] = timed(lambda: primal(y, params))
     row["monodromy_s"] = timed(lambda: mono(y, params))
+    # One Newton iteration of the corrector: the residual at `flow` and the Jacobian at the
+    # Jacobian flow (`continue_cycles`' choice for this model unless --jacobian-flow same).
+    jflow = jacobian_flow_for(args.jacobian_flow, flow, model.n_states)
+    row["jacobian_flow"] = None if jflow is None else {"rtol": jflow.rtol, "atol": jflow.atol}
+    problem = CycleProblem(f, params, model.speed, cyc.section, flow, jacobian_flow=jflow)
+    u = jnp.concatenate([y, period[None]])
+    p0 = jnp.asarray(np.float64(speed))
+    both = jax.jit(problem.residual_and_jacobian)
+    resid = jax.jit(problem.residual)
+    jax.block_until_ready(both(u, p0))
+    jax.block_until_ready(resid(u, p0))
+    row["newton_iteration_s"] = timed(lambda: both(u, p0))
+    row["residual_s"] = timed(lambda: resid(u, p0))
     span = (speed - args.half_span, speed + args.half_span)
     amp0 = float(np.max(np.asarray(cyc.amplitude)))
-    rules = {"chord": Chord(), "broyden": Chord(broyden=True), "newton": FullNewton()}
+    rules = {"chord": Chord(broyden=False), "broyden": Chord(), "newton": FullNewton()}
     for label in args.rules:
         rule = rules[label]
-        first = run_branch(f, cyc, params, model.speed, span, rule, args.max_steps, amp0)
-        warm = run_branch(f, cyc, params, model.speed, span, rule, args.max_steps, amp0)
+        jf = None if args.jacobian_flow == "same" else "auto"
+        first = run_branch(f, cyc, params, model.speed, span, rule, args.max_steps, amp0, jf)
+        warm = (run_branch(f, cyc, params, model.speed, span, rule, args.max_steps, amp0, jf)
+                if args.warm else first)
         warm["first_call_s"] = first["wall_s"]
         warm["cost_per_point_in_monodromies"] = warm["wall_per_point_s"] / row["monodromy_s"]
         row[label] = warm
@@ -143,6 +166,10 @@ def main():
     ap.add_argument("--transient", type=float, default=3.0, help="s of simulation")
     ap.add_argument("--half-span", type=float, default=4.0, help="m/s either side")
     ap.add_argument("--max-steps", type=int, default=12)
+    ap.add_argument("--jacobian-flow", choices=["auto", "same"], default="auto",
+                    help="the corrector's Jacobian flow: continue_cycles' default, or `flow`")
+    ap.add_argument("--no-warm", dest="warm", action="store_false",
+                    help="one run per rule (its time includes compilation)")
     ap.add_argument("--out", default=str(RESULTS))
     args = ap.parse_args()
     flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)

@@ -40,17 +40,15 @@ from _bench import hunting_start, timed, v_lin  # noqa: E402
 
 import railjax as rj  # noqa: E402
 
-# Linear critical speeds (m/s) on ideal track: bogie-s1002 and coach from
-# benchmarks/results/diagrams_*.json (`_bench.v_lin`), coach-3d and train-2 from
-# benchmarks/results/coach3d_vlin*.json (eigenvalue bisection). (The scale.json of the
-# README ran at the speeds from before the flange-geometry fix: 23.111, 99.679, 95.774.)
-V_LIN = {"coach-3d": 94.500, "train-2": 94.500}
+# Linear critical speeds (m/s) on ideal track (`_bench.v_lin`): bogie-s1002 and coach from
+# benchmarks/results/diagrams_*.json, coach-3d and train-2 from
+# benchmarks/results/coach3d_vlin*.json (eigenvalue bisection).
 RESULTS = pathlib.Path(__file__).parent / "results" / "scale.json"
 
 
 def measure(name, ratio, amplitude, repeats, flow):
     model = rj.vehicles.load(name)
-    speed = ratio * (V_LIN[name] if name in V_LIN else v_lin(name))
+    speed = ratio * v_lin(name)
     params, y_start, period, lead = hunting_start(model, speed, amplitude)
     f = model.vector_field
 

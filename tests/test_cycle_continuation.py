@@ -154,3 +154,37 @@ def test_roessler_period_doubling():
     # First period doubling of the Roessler system with a = b = 0.2 near c = 2.83.
     assert abs(pd[0].p - 2.832) < 0.01
     assert abs(pd[0].multiplier + 1) < 1e-6
+
+
+@pytest.mark.parametrize("fold_locator", ["secant", "newton"])
+def test_loose_jacobian_flow_keeps_points_and_fold(fold_locator):
+    # Jacobians (monodromies) at rtol 1e-6, residuals at 1e-10: the points are the exact
+    # cycles to the residual's accuracy, and the fold, an extremum of p along the branch,
+    # moves by the square of the tangent's error only.
+    params = subcritical_params(-0.5)
+    h = _hopf(hopf_cartesian, jnp.zeros(2), params)
+    flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
+    loose = rj.Flow(dfx.Tsit5(), rtol=1e-6, atol=1e-8)
+    cb = rj.continue_cycles(hopf_cartesian, h, params, mu_lens, p_span=(-1.2, -0.02),
+                            flow=flow, jacobian_flow=loose, fold_locator=fold_locator,
+                            max_steps=80)
+    assert cb.result == rj.RESULTS.reached_p_max
+    check_subcritical_branch(cb, multipliers=False)
+    (fold,) = cb.fold_points()
+    assert fold.converged and abs(fold.p + 1.0) < 1e-8
+    # The multipliers carry the loose flow's error (the exact one: subcritical_cycle).
+    r = np.asarray(cb.amplitude[:, 0])
+    for k, mu in enumerate(np.asarray(cb.p)):
+        if abs(mu + 1) > 1e-3:
+            exact = subcritical_cycle(mu, "unstable" if r[k] < 1 else "stable")
+            lead = nontrivial(cb.multipliers[k])
+            lead = lead[np.argmax(np.abs(lead))]
+            assert abs(lead - exact["multiplier"]) < 1e-3 * max(1.0, exact["multiplier"])
+
+
+def test_jacobian_flow_argument_is_checked():
+    params = subcritical_params(-0.5)
+    h = _hopf(hopf_cartesian, jnp.zeros(2), params)
+    with pytest.raises(ValueError, match="jacobian_flow"):
+        rj.continue_cycles(hopf_cartesian, h, params, mu_lens, p_span=(-1.2, -0.02),
+                           jacobian_flow="loose")

@@ -232,8 +232,15 @@ class PALC(eqx.Module):
             z_start, n_residual, n_extra = z_pred, jnp.zeros((), jnp.int32), 0
         # Newton from the chord's result: one iteration (one Jacobian at the new point) when
         # the chord converged, the fallback when it stalled, the whole correction otherwise.
+        def corrector_value_and_jac(zz):
+            g, jac_g = problem.residual_and_jacobian(zz[:m], zz[m])
+            arc = jnp.dot(wtau, zz - z_pred)
+            return (jnp.concatenate([g, arc[None]]),
+                    jnp.concatenate([jac_g, wtau[None, :]], axis=0))
+
         sol = newton(corrector_system, z_start, rtol=self.corrector.rtol,
-                     atol=self.corrector.atol, max_steps=self.max_newton)
+                     atol=self.corrector.atol, max_steps=self.max_newton,
+                     value_and_jac=corrector_value_and_jac)
         z_new = sol.value
         n_iter = sol.num_steps
         n_adapt = n_iter + n_extra

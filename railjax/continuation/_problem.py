@@ -91,6 +91,20 @@ class AbstractContinuationProblem(eqx.Module):
     def residual(self, u: Array, p: Array) -> Array:
         """`G(u, p)`, same shape as `u`."""
 
+    def residual_and_jacobian(self, u: Array, p: Array) -> tuple[Array, Array]:
+        """`(G(u, p), [G_u | G_p])`, the Jacobian `(m, m + 1)`, for the corrector's Newton
+        iterations. Default: both from one forward-mode pass of `residual`. A problem may
+        evaluate its Jacobian more cheaply than to the residual's accuracy (Newton's method
+        converges to the root of `G` with any good enough approximation of `G'`)."""
+        m = u.shape[0]
+
+        def both(z):
+            g = self.residual(z[:m], z[m])
+            return g, g
+
+        jac, g = jax.jacfwd(both, has_aux=True)(jnp.concatenate([u, p[None]]))
+        return g, jac
+
     def observe(self, u: Array, p: Array, jac_u: Array):
         """Per-point data (a PyTree of arrays) stored along the branch. Default: nothing."""
         del u, p, jac_u

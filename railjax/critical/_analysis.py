@@ -99,8 +99,10 @@ def critical_speeds(
     max_steps_equilibria: int = 200,
     max_steps_cycles: int = 150,
     fold_locator="auto",
+    jacobian_flow="auto",
     progress: bool = False,
     lyapunov: bool = False,
+    callback=None,
     throw: bool = False,
 ) -> CriticalSpeeds:
     """Linear and nonlinear critical speed of a model on straight track, by continuation.
@@ -126,11 +128,18 @@ def critical_speeds(
       `continue_cycles`): "auto" takes the secant on the branch's tangent for models of more
       than 20 states (the coach: first derivatives only, a few corrector steps of the run's
       compiled program) and the fold system below.
+    - `jacobian_flow`: the `Flow` of the shooting corrector's Jacobians (see
+      `continue_cycles`): "auto" takes `flow` at 100x looser tolerances for models of more
+      than 20 states (the branch points keep `flow`'s accuracy; the Floquet multipliers
+      carry the looser flow's error: on the coach 2e-5 relative in the leading one,
+      against 2e-6 with `flow`).
     - `progress`: progress bars.
     - `lyapunov`: also compute the first Lyapunov coefficient (third derivatives of the
       model: minutes of compilation for tabulated contact or the coach, and not meaningful
       for creep laws with `|creepage|` terms). The Hopf type is read off the cycle branch
       either way.
+    - `callback`: `callback(state) -> bool | None`, called after every step of the cycle
+      continuation with its `ContinuationState` (see `continue_cycles`); `True` stops it.
     - `throw`: raise `RuntimeError` instead of returning a result whose `result` is not
       `RESULTS.successful` (no Hopf point, no fold, a failed cycle branch).
 
@@ -177,7 +186,8 @@ def critical_speeds(
     t0 = time.perf_counter()
     cb = continue_cycles(f, h, params, where, p_span=(v_lo, v_hi), flow=flow,
                          amplitude=amplitude, max_steps=max_steps_cycles,
-                         fold_locator=fold_locator, progress=progress)
+                         fold_locator=fold_locator, jacobian_flow=jacobian_flow,
+                         progress=progress, callback=callback)
     t_cyc = time.perf_counter() - t0
     diagnostics["cycles"] = {"points": int(cb.num_points), "steps": int(cb.num_steps),
                              "newton_iterations": int(np.sum(cb.newton_iterations)),

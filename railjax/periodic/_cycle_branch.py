@@ -24,6 +24,7 @@ the normal form: near the Hopf point the cycle is `u* + 2 Re(z q e^{i omega t})`
 `|z|^2 = -(p - p*) Re(lambda'(p*)) / (omega l1)` (Kuznetsov 2004, sec. 3.5).
 """
 
+import dataclasses
 
 import diffrax as dfx
 import equinox as eqx
@@ -284,6 +285,20 @@ def fold_locator_for(fold_locator, n: int):
                      f"FoldNewton, got {fold_locator!r}")
 
 
+def jacobian_flow_for(jacobian_flow, flow: Flow, n: int) -> Flow | None:
+    """The `Flow` of the corrector's Jacobians for `continue_cycles(jacobian_flow=...)`."""
+    if isinstance(jacobian_flow, str):
+        if jacobian_flow != "auto":
+            raise ValueError(f'jacobian_flow must be "auto", None or a Flow, got {jacobian_flow!r}')
+        if n <= 20 or flow.stepsize_controller is not None:
+            return None
+        return dataclasses.replace(flow, rtol=100 * flow.rtol, atol=100 * flow.atol)
+    if jacobian_flow is not None and not isinstance(jacobian_flow, Flow):
+        raise ValueError(f"jacobian_flow must be \"auto\", None or a Flow, got "
+                         f"{type(jacobian_flow).__name__}")
+    return jacobian_flow
+
+
 def _weights(alg: PALC, m: int):
     # `alg.weights` on the host: an eager jnp op would compile a small program.
     return np.concatenate([np.full((m,), 1.0 / alg.u_scale**2), [1.0 / alg.p_scale**2]])
@@ -530,6 +545,7 @@ def continue_cycles(
     p_scale: float | None = None,
     events=("fold", "period_doubling", "neimark_sacker", "branch_point"),
     fold_locator="auto",
+    jacobian_flow="auto",
     callback=None,
     progress: bool = False,
     checkpoint=None,
@@ -569,6 +585,11 @@ def continue_cycles(
       `FoldSecant(max_iter, rtol)` / `FoldNewton()` instance. With the secant, branch
       points are located the same way, on the bordered determinant, instead of by Moore's
       system (which needs second derivatives too).
+    - `jacobian_flow`: the `Flow` of the corrector's Jacobians (monodromies), see
+      `CycleProblem`: "auto" (for more than 20 states, `flow` with `rtol` and `atol` 100x
+      looser, which takes about 2.5x fewer steps with Tsit5; else `flow` itself), `None`
+      (`flow`) or a `Flow`. The points of the branch satisfy the residual at `flow`'s
+      accuracy either way; the multipliers are as accurate as this flow.
     - `callback`, `progress`, `checkpoint`: as in `continue_equilibria` (a checkpointed run
       resumes where it stopped).
     - `throw`: raise `RuntimeError` if the run ended abnormally (minimum step, NaN) instead
@@ -595,6 +616,7 @@ def continue_cycles(
     user_algorithm = algorithm
     n_states = int(np.shape(start.y0 if isinstance(start, Cycle) else start.y)[0])
     fold_locator = fold_locator_for(fold_locator, n_states)
+    jacobian_flow = jacobian_flow_for(jacobian_flow, flow, n_states)
 
     def attempt(amplitude):
         if isinstance(start, Cycle):
@@ -616,7 +638,8 @@ def continue_cycles(
         u0 = jnp.asarray(np.concatenate([np.asarray(s0, dtype=float),
                                          np.asarray(t0, dtype=float).reshape(1)]))
         par = eqx.tree_at(where, params, jnp.asarray(np.float64(p0)))
-        problem = CycleProblem(f, par, StableLens(where), sec, flow)
+        problem = CycleProblem(f, par, StableLens(where), sec, flow,
+                               jacobian_flow=jacobian_flow)
         alg = user_algorithm
         if alg is None:
             alg = PALC(

@@ -95,6 +95,12 @@ class CycleProblem(AbstractContinuationProblem):
     - `section`: the `PoincareSection` (phase condition).
     - `flow`: the `Flow` that integrates; its adjoint must allow forward mode.
     - `amplitude_points`: samples per period for the `"amplitude"` observable.
+    - `jacobian_flow`: the `Flow` for the corrector's Jacobians (the monodromy matrices),
+      default `None`: `flow`. A looser one (say `rtol` 100x `flow`'s) makes every Jacobian
+      cheaper while the residual, and so every point of the branch, keeps `flow`'s
+      accuracy: the corrector then converges to the same points, the folds (extrema of `p`
+      along the branch) move by the square of the tangent's error only, and the Floquet
+      multipliers carry the looser flow's error (about its `rtol` relative).
 
     `observe(u, p, jac_u)` returns `{"multipliers", "period", "amplitude"}`: the Floquet
     multipliers come from the monodromy block of `jac_u` (no extra integration); the amplitude
@@ -111,12 +117,25 @@ class CycleProblem(AbstractContinuationProblem):
     section: PoincareSection = PoincareSection()
     flow: Flow = eqx.field(default_factory=Flow)
     amplitude_points: int = eqx.field(default=64, static=True)
+    jacobian_flow: Flow | None = None
 
     def params_at(self, p) -> Params:
         return set_param(self.params, self.where, p)
 
     def residual(self, u, p):
         return shooting_residual(self.flow, self.vector_field, self.section, u, self.params_at(p))
+
+    def residual_and_jacobian(self, u, p):
+        if self.jacobian_flow is None:
+            return super().residual_and_jacobian(u, p)
+        m = u.shape[0]
+
+        def loose(z):
+            return shooting_residual(self.jacobian_flow, self.vector_field, self.section,
+                                     z[:m], self.params_at(z[m]))
+
+        jac = jax.jacfwd(loose)(jnp.concatenate([u, p[None]]))
+        return self.residual(u, p), jac
 
     def corrector_jacobian(self) -> Chord:
         """PALC's default Jacobian rule on this problem (see `PALC`'s `jacobian_rule`)."""

@@ -1,0 +1,100 @@
+"""Where a whole critical-speed run's time goes: every continuation step of the hunting branch.
+
+`rj.critical_speeds(model, v_range=...)` with its defaults, and a callback that stamps each
+cycle-continuation step (wall time, accepted or not, Jacobians and primal residuals of its
+corrector, step length, speed). The summary splits the run into: equilibria, the first step
+(compilation of the step program plus the start correction), accepted and rejected steps,
+and what follows the last step (locating the folds and other special points).
+
+    python benchmarks/branch_profile.py --model coach --v-range 20 160
+    python benchmarks/branch_profile.py --model bogie-s1002 --v-range 5 60
+
+-> `results/branch_profile_<model>.json`. Run it twice to see a warm kernel store
+(`--kernel-store DIR`) against a cold one (the default: a fresh temporary store, so
+compilation is counted).
+"""
+
+import argparse
+import json
+import os
+import pathlib
+import statistics
+import sys
+import tempfile
+import time
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import numpy as np  # noqa: E402
+
+import railjax as rj  # noqa: E402
+
+sys.path.insert(0, str(pathlib.Path(__file__).parent))
+import _bench  # noqa: E402
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--model", default="coach")
+    ap.add_argument("--v-range", nargs=2, type=float, default=(20.0, 160.0))
+    ap.add_argument("--max-steps", type=int, default=150)
+    ap.add_argument("--kernel-store", default=None,
+                    help="a kernel-store folder (default: a fresh temporary one)")
+    ap.add_argument("--tag", default="")
+    args = ap.parse_args()
+    store = args.kernel_store or tempfile.mkdtemp(prefix="rj-kernels-")
+    os.environ.setdefault("RAILJAX_KERNEL_KEY", os.path.join(store, "key"))
+    rj.use_kernel_store(store)  # as the command line does
+    load0 = os.getloadavg()
+    model = rj.vehicles.load(args.model)
+    steps = []
+    t_start = time.perf_counter()
+
+    def callback(state):
+        steps.append({
+            "t": time.perf_counter() - t_start,
+            "accepted": bool(state.accepted),
+            "p": float(state.p),
+            "ds": float(state.ds),
+            "jacobians": int(state.num_newton),
+            "residuals": int(state.num_residual),
+        })
+
+    res = rj.critical_speeds(model, v_range=tuple(args.v_range), max_steps_cycles=args.max_steps,
+                             callback=callback)
+    total = time.perf_counter() - t_start
+    diag = res.diagnostics
+    t_eq = diag["equilibria"]["wall_s"]
+    times = np.diff([t_eq] + [s["t"] for s in steps])
+    acc = np.array([s["accepted"] for s in steps])
+    jac = np.array([s["jacobians"] for s in steps])
+    resid = np.array([s["residuals"] for s in steps])
+    t_last = steps[-1]["t"] if steps else t_eq
+    summary = {
+        "model": args.model, "n_states": model.n_states, "v_range": list(args.v_range),
+        "v_lin": float(res.v_lin), "v_nlin": float(res.v_nlin),
+        "special_points": diag["cycles"]["special_points"],
+        "total_s": total, "equilibria_s": t_eq,
+        "first_step_s": float(times[0]) if len(times) else None,
+        "steps": len(steps), "accepted": int(acc.sum()),
+        "accepted_step_median_s": float(statistics.median(times[1:][acc[1:]])),
+        "accepted_steps_s": float(times[1:][acc[1:]].sum()),
+        "rejected_steps_s": float(times[1:][~acc[1:]].sum()),
+        "jacobians_per_accepted_step": float(jac[1:][acc[1:]].mean()),
+        "residuals_per_accepted_step": float(resid[1:][acc[1:]].mean()),
+        "jacobians_total": int(jac.sum()), "residuals_total": int(resid.sum()),
+        "after_last_step_s": total - t_last,
+        "loadavg_start": load0, "loadavg_end": os.getloadavg(),
+        "kernel_store": store,
+    }
+    for k, v in summary.items():
+        print(f"{k}: {v}")
+    out = _bench.HERE / "results" / f"branch_profile_{args.model}{args.tag}.json"
+    out.write_text(json.dumps({"summary": summary, "steps": steps}, indent=1))
+    print("wrote", out)
+
+
+if __name__ == "__main__":
+    main()
