@@ -47,7 +47,7 @@ def value_and_jacfwd(fn, z):
 
 def newton(fn, z0: Array, *, rtol: float | Scalar, atol: float | Scalar, max_steps: int,
            f_atol: float | Scalar | None = None, value_and_jac=None, lower=None,
-           upper=None) -> NewtonSolution:
+           upper=None, max_growth: float | None = None) -> NewtonSolution:
     """Solve `fn(z) = 0` from `z0`, `fn(z)` of the shape and dtype of `z`; never raises.
 
     This is railjax's one Newton iteration: the PALC corrector, the location of special
@@ -58,6 +58,10 @@ def newton(fn, z0: Array, *, rtol: float | Scalar, atol: float | Scalar, max_ste
     the dense forward pass where the Jacobian has structure worth using. `lower`, `upper`
     (arrays like `z`, `+-inf` where free) clip every iterate, as optimistix's `Newton` does
     with its `lower`/`upper` options; the termination test then measures the step taken.
+    `max_growth` stops a diverging iteration (`converged = False`, `value` at the iterate
+    before): a Newton step more than `max_growth` times longer (2-norm) than the previous
+    one; each further iteration of a diverging Newton is a wasted Jacobian, and for a
+    shooting residual at absurd parameters a very long integration.
     """
     f_atol = atol if f_atol is None else f_atol
     if value_and_jac is None:
@@ -69,24 +73,28 @@ def newton(fn, z0: Array, *, rtol: float | Scalar, atol: float | Scalar, max_ste
     i32 = jnp.int32
 
     def cond(c):
-        k, _, _, _, converged, failed = c
+        k, _, _, _, converged, failed, _ = c
         return (k < max_steps) & ~converged & ~failed
 
     def body(c):
-        k, z, _, _, _, _ = c
+        k, z, _, _, _, _, prev = c
         f, jac = value_and_jac(z)
         dz = jnp.linalg.solve(jac, f)
         z_new = z - dz
         if lower is not None or upper is not None:
             z_new = jnp.clip(z_new, lower, upper)
             dz = z - z_new
+        size = jnp.sqrt(jnp.sum(dz * dz))
         finite = jnp.all(jnp.isfinite(z_new))
+        if max_growth is not None:
+            finite = finite & ~(size > max_growth * prev)
         small = jnp.max(jnp.abs(dz) / (atol + rtol * jnp.abs(z_new))) < 1.0
         converged = finite & small & (jnp.max(jnp.abs(f)) < f_atol)
-        return (k + 1, jnp.where(finite, z_new, z), f, jac, converged, ~finite)
+        return (k + 1, jnp.where(finite, z_new, z), f, jac, converged, ~finite, size)
 
-    init = (jnp.zeros((), i32), z0, f0, jac0, jnp.asarray(False), jnp.asarray(False))
-    k, z, f, jac, converged, _ = jax.lax.while_loop(cond, body, init)
+    init = (jnp.zeros((), i32), z0, f0, jac0, jnp.asarray(False), jnp.asarray(False),
+            jnp.full((), jnp.inf, z0.dtype))
+    k, z, f, jac, converged, _, _ = jax.lax.while_loop(cond, body, init)
     return NewtonSolution(value=z, f=f, jac=jac, num_steps=k, converged=converged)
 
 

@@ -81,6 +81,11 @@ class PALC(eqx.Module):
       branch is vertical, `ds * p_scale` in the parameter when it is horizontal).
     - `max_correction`: a converged correction farther than `max_correction * |ds|` from the
       predictor is rejected as a jump to another branch, and the step is shrunk.
+    - `start_tries`: how often a start correction that has not converged is continued from
+      its last iterate (never from one that left `p_span` by more than its width).
+    - `max_growth`: a corrector whose Newton step grows more than this factor from one
+      iteration to the next has diverged: the step fails at once (and is shrunk) instead
+      of spending its remaining iterations (`None`: no such test).
     """
 
     corrector: optx.Newton = optx.Newton(rtol=1e-10, atol=1e-10)
@@ -91,6 +96,7 @@ class PALC(eqx.Module):
     max_correction: float = 1.0
     start_tries: int = 4
     jacobian_rule: FullNewton | Chord | None = None
+    max_growth: float | None = 10.0
 
     def __check_init__(self):
         if self.u_scale <= 0 or self.p_scale <= 0:
@@ -240,7 +246,7 @@ class PALC(eqx.Module):
 
         sol = newton(corrector_system, z_start, rtol=self.corrector.rtol,
                      atol=self.corrector.atol, max_steps=self.max_newton,
-                     value_and_jac=corrector_value_and_jac)
+                     value_and_jac=corrector_value_and_jac, max_growth=self.max_growth)
         z_new = sol.value
         n_iter = sol.num_steps
         n_adapt = n_iter + n_extra
@@ -275,8 +281,11 @@ class PALC(eqx.Module):
         above = ok & (p_out > p_max) & (state.p <= p_max) & ~first
         below = ok & (p_out < p_min) & (state.p >= p_min) & ~first
         exhausted = num_steps >= max_steps
-        # A start correction that has not converged goes on from its last iterate.
-        start_failed = first & ~ok & (num_fail >= self.start_tries)
+        # A start correction that has not converged goes on from its last iterate, unless
+        # that iterate has left the span by more than its width (a diverged Newton).
+        width = p_max - p_min
+        wild = ~((p_new >= p_min - width) & (p_new <= p_max + width))
+        start_failed = first & ~ok & ((num_fail >= self.start_tries) | wild)
         result = RESULTS.where(
             above,
             RESULTS.reached_p_max,
@@ -296,7 +305,7 @@ class PALC(eqx.Module):
             ),
         )
         done = jnp.where(first, start_failed, above | below | too_small | exhausted)
-        retry = first & ~ok & finite_z
+        retry = first & ~ok & finite_z & ~wild
         u_keep = jnp.where(retry, u_new, state.u)
         p_keep = jnp.where(retry, p_new, state.p)
         return ContinuationState(
