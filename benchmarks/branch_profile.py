@@ -42,6 +42,10 @@ def main():
     ap.add_argument("--max-steps", type=int, default=150)
     ap.add_argument("--kernel-store", default=None,
                     help="a kernel-store folder (default: a fresh temporary one)")
+    ap.add_argument("--jacobian-flow", choices=["auto", "same"], default="auto",
+                    help="critical_speeds' jacobian_flow: its default, or the shooting flow")
+    ap.add_argument("--cycle-ds-max", type=float, default=None,
+                    help="experiment: continue_cycles' ds_max (default: its own)")
     ap.add_argument("--tag", default="")
     args = ap.parse_args()
     store = args.kernel_store or tempfile.mkdtemp(prefix="rj-kernels-")
@@ -49,6 +53,13 @@ def main():
     rj.use_kernel_store(store)  # as the command line does
     load0 = os.getloadavg()
     model = rj.vehicles.load(args.model)
+    if args.cycle_ds_max is not None:
+        import functools
+
+        import railjax.critical._analysis as analysis
+
+        analysis.continue_cycles = functools.partial(analysis.continue_cycles,
+                                                     ds_max=args.cycle_ds_max)
     steps = []
     t_start = time.perf_counter()
 
@@ -63,7 +74,8 @@ def main():
         })
 
     res = rj.critical_speeds(model, v_range=tuple(args.v_range), max_steps_cycles=args.max_steps,
-                             callback=callback)
+                             callback=callback,
+                             jacobian_flow=None if args.jacobian_flow == "same" else "auto")
     total = time.perf_counter() - t_start
     diag = res.diagnostics
     t_eq = diag["equilibria"]["wall_s"]
@@ -74,6 +86,9 @@ def main():
     t_last = steps[-1]["t"] if steps else t_eq
     summary = {
         "model": args.model, "n_states": model.n_states, "v_range": list(args.v_range),
+        "jacobian_flow": args.jacobian_flow, "cycle_ds_max": args.cycle_ds_max,
+        "result": str(res.result),
+        "cycle_result": diag["cycles"]["result"], "p_last": steps[-1]["p"] if steps else None,
         "v_lin": float(res.v_lin), "v_nlin": float(res.v_nlin),
         "special_points": diag["cycles"]["special_points"],
         "total_s": total, "equilibria_s": t_eq,

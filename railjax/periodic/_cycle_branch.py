@@ -163,8 +163,14 @@ def _hopf_start(f, hopf: SpecialPoint, params, where, p_span, amplitude):
 
 @eqx.filter_jit
 def _correct_fixed_p(problem: CycleProblem, u0, p, newton, max_steps: int):
+    m = u0.shape[0]
+
+    def value_and_jac(u):  # the problem's Jacobian (at its `jacobian_flow`, if any)
+        g, jac = problem.residual_and_jacobian(u, p)
+        return g, jac[:, :m]
+
     sol = _newton(lambda u: problem.residual(u, p), u0, rtol=newton.rtol, atol=newton.atol,
-                  max_steps=max_steps)
+                  max_steps=max_steps, value_and_jac=value_and_jac, max_growth=10.0)
     # The Jacobian of the last iteration, one converged Newton step from the root.
     mu = jnp.linalg.eigvals(monodromy_from_jacobian(sol.jac))
     ok = sol.converged & jnp.all(jnp.isfinite(sol.value))
@@ -189,8 +195,10 @@ def _ns_test(mu):
     return float(np.abs(mu[k]) - 1.0), complex(mu[k])
 
 
-def _secant_locate(problem, raw, i, test, newton, max_iter=30):
-    """Regula falsi (Illinois) in `p` between branch points `i` and `i + 1`."""
+def _secant_locate(problem, raw, i, test, newton, max_iter=16):
+    """Regula falsi (Illinois) in `p` between branch points `i` and `i + 1`, each iterate a
+    cycle corrected at fixed `p`; until the test is 0 to 1e-12 or `p` moves by less than
+    1e-10 relative (superlinear: a few iterations unless the multipliers are too noisy)."""
     pa, pb = float(raw.p[i]), float(raw.p[i + 1])
     ua, ub = np.asarray(raw.u[i]), np.asarray(raw.u[i + 1])
     fa, _ = test(raw.observed["multipliers"][i])
@@ -217,7 +225,7 @@ def _secant_locate(problem, raw, i, test, newton, max_iter=30):
             side = 1
         pb, ub, fb = p_c, np.asarray(u_c), fc
         ok = True
-        if abs(fc) < 1e-12 or step < 1e-12 * max(1.0, abs(p_c)):
+        if abs(fc) < 1e-12 or step < 1e-10 * max(1.0, abs(p_c)):
             break
     return p_c, np.asarray(u_c), mult, ok, step
 
@@ -330,7 +338,12 @@ def _fold_secant(problem, alg, za, zb, ga, gb, p_span, max_steps, strategy: Fold
         x = xa + t * (xb - xa)
         tau = ta + t * (tb - ta)
         tau = tau / np.sqrt(np.sum(w * tau * tau))
-        st = _evaluate(problem, alg, x[:m], x[m], tau, p_span, max_steps)
+        # After the first correction, the chord from the last corrected point's Jacobian.
+        reach = np.sqrt(np.sum(w * (xb - xa) ** 2))
+        st = _evaluate(problem, alg, x[:m], x[m], tau, p_span, max_steps, near=best,
+                       reach=reach)
+        if not bool(st.accepted) and best is not None:
+            st = _evaluate(problem, alg, x[:m], x[m], tau, p_span, max_steps)
         if not bool(st.accepted):
             break
         best = st
@@ -414,12 +427,35 @@ _locate_fold_jit = kernel(locate_fold, name="locate_fold_cycles")
 _locate_bp_jit = kernel(locate_branch_point, name="locate_branch_point_cycles")
 
 
-def _evaluate(problem, alg, u, p, tau, p_span, max_steps):
+def _evaluate(problem, alg, u, p, tau, p_span, max_steps, near=None, reach=None):
     """The corrected point near `(u, p)` on the hyperplane orthogonal to `tau`, with its
-    Jacobian, tangent and observables: a first step of the run's own compiled `_step`, so
-    locating special points compiles nothing new for this."""
-    state = _start(problem, alg, np.asarray(u, dtype=float), np.asarray(p, dtype=float),
-                   np.asarray(1.0), np.asarray(tau, dtype=float))
+    Jacobian, tangent and observables: a step of the run's own compiled `_step`, so
+    locating special points compiles nothing new for this.
+
+    Without `near` it is a start correction (Newton's method, a Jacobian per iteration).
+    With `near`, an accepted `ContinuationState` close by, it is an ordinary step whose
+    corrector (the chord, by default) starts from `near`'s Jacobian: for a shooting problem
+    one Jacobian instead of two or three. `reach` (weighted arclength, > 0) is how far the
+    corrected point may lie from `(u, p)`, as `max_correction * |ds|` for a run's step."""
+    if near is None:
+        state = _start(problem, alg, np.asarray(u, dtype=float), np.asarray(p, dtype=float),
+                       np.asarray(1.0), np.asarray(tau, dtype=float))
+        return _step(problem, alg, state, p_span, max_steps)
+    m = np.shape(u)[0]
+    w = _weights(alg, m)
+    tau = np.asarray(tau, dtype=float)
+    tau = tau / np.sqrt(np.sum(w * tau * tau))
+    ds = float(reach) / alg.max_correction
+    # The step predicts `z + ds tau`: start `ds` behind the point so that it predicts it.
+    z = np.concatenate([np.asarray(u, dtype=float), np.asarray(p, dtype=float).reshape(1)])
+    z = z - ds * tau
+    state = eqx.tree_at(
+        lambda s: (s.u, s.p, s.tau, s.ds, s.num_fail, s.done, s.first),
+        near,
+        (jnp.asarray(z[:m]), jnp.asarray(np.float64(z[m])), jnp.asarray(tau),
+         jnp.asarray(np.float64(ds)), jnp.zeros((), jnp.int32), jnp.asarray(False),
+         jnp.asarray(False)),
+    )
     return _step(problem, alg, state, p_span, max_steps)
 
 
