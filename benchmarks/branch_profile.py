@@ -104,6 +104,9 @@ def main():
         "loadavg_start": load0, "loadavg_end": os.getloadavg(),
         "kernel_store": store,
     }
+    from railjax.periodic import _cycle_branch
+
+    summary["located"] = list(_cycle_branch.LOCATE_TIMES)
     for k, v in summary.items():
         print(f"{k}: {v}")
     out = _bench.HERE / "results" / f"branch_profile_{args.model}{args.tag}.json"

@@ -25,6 +25,7 @@ the normal form: near the Hopf point the cycle is `u* + 2 Re(z q e^{i omega t})`
 """
 
 import dataclasses
+import time
 
 import diffrax as dfx
 import equinox as eqx
@@ -389,6 +390,11 @@ def _fold_secant(problem, alg, za, zb, ga, gb, p_span, max_steps, strategy: Fold
 # -- the driver ------------------------------------------------------------------------------
 
 
+# (kind, bracket index, p, converged, wall s) of every special point located in this process
+# (benchmarks/branch_profile.py reads it).
+LOCATE_TIMES: list = []
+
+
 def _finalize(problem: CycleProblem, alg: PALC, raw: RawBranch, events, locate_newton, p_span,
               max_steps, fold_locator=None):
     raw = jax.tree_util.tree_map(np.asarray, raw)  # host side: no eager jax ops to compile
@@ -413,8 +419,11 @@ def _finalize(problem: CycleProblem, alg: PALC, raw: RawBranch, events, locate_n
                 if np.isfinite(a) and np.isfinite(b) and a * b < 0:
                     found.append(kind)
         for kind in found:
+            t0 = time.perf_counter()
             sp = _locate_one(problem, alg, raw, i, kind, locate_newton, n, p_span, max_steps,
                              fold_locator)
+            LOCATE_TIMES.append((kind, i, None if sp is None else sp.p,
+                                 None if sp is None else sp.converged, time.perf_counter() - t0))
             # A branch that doubles back over itself meets the same point again: keep one.
             if sp is not None and not any(
                     o.kind == sp.kind and abs(o.p - sp.p) <= 1e-7 * (1 + abs(sp.p))
