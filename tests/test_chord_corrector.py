@@ -124,3 +124,23 @@ def test_fallback_to_newton_converges():
     # the chord ran out of its 4 iterations and when it contracted too slowly.
     assert np.any((n_res == 4) & (n_newton >= 2))
     assert np.any((n_res < 4) & (n_newton >= 2))
+
+
+def test_newton_max_growth_stops_a_diverging_iteration():
+    # Newton on atan(x) diverges from |x0| > 1.39 (x_{k+1} = x_k - (1 + x_k^2) atan(x_k)):
+    # 2 -> -3.54 -> 13.95 -> -279: each step longer than the last by a factor > 3.
+    from railjax.continuation._newton import newton
+
+    def fn(z):
+        return jnp.arctan(z)
+
+    z0 = jnp.asarray([2.0])
+    free = newton(fn, z0, rtol=1e-12, atol=1e-12, max_steps=6)
+    guarded = newton(fn, z0, rtol=1e-12, atol=1e-12, max_steps=6, max_growth=3.0)
+    assert not bool(free.converged) and int(free.num_steps) == 6
+    assert not bool(guarded.converged)
+    assert int(guarded.num_steps) == 2  # the second step (5.5 -> 17.5) grew by 3.2x
+    assert abs(float(guarded.value[0]) - (2.0 - 5.0 * np.arctan(2.0))) < 1e-12
+    # From a good start the guard changes nothing: quadratic convergence to 0.
+    ok = newton(fn, jnp.asarray([0.5]), rtol=1e-12, atol=1e-12, max_steps=10, max_growth=3.0)
+    assert bool(ok.converged) and abs(float(ok.value[0])) < 1e-12
