@@ -140,11 +140,13 @@ def _hopf_start(f, hopf: SpecialPoint, params, where, p_span, amplitude):
         dp = z2 * omega * abs(l1) / abs(dre)
         p_guess = float(hopf.p) + side * dp
     else:
-        # No normal form: nothing says how fast the branch leaves p*. A strongly subcritical
-        # one (the coach: its fold of cycles 33 m/s below v_lin at 0.4 mm) is far from p* at
-        # the capped amplitude already, where Newton from p* diverges; start 10x smaller.
+        # No normal form: nothing says how fast the branch leaves p*. Where it leaves fast
+        # (the coach: its fold of cycles 33 m/s below v_lin at 0.4 mm) Newton from p*
+        # diverges at the cap; `max_growth` stops it at once and the caller retries 10x
+        # smaller. (Starting 10x smaller everywhere lets a weakly nonlinear cycle collapse
+        # onto the equilibrium in its first correction.)
         side = 1.0
-        z2 = ((0.1 * cap if amplitude is None else amplitude) / 2.0) ** 2
+        z2 = ((cap if amplitude is None else amplitude) / 2.0) ** 2
         p_guess = float(hopf.p)
     z = np.sqrt(z2)
     # Section through the equilibrium in the component that oscillates most, crossed upwards:
@@ -618,9 +620,9 @@ def continue_cycles(
       atol=1e-12)`; pass an implicit one, `Flow(rtol=1e-10, atol=1e-12)`, for stiff models).
     - `amplitude`: for a Hopf start, the amplitude (max-norm over the state) of the first
       predicted cycle. Default: the normal form's amplitude 1 % of `p_span` away from the
-      Hopf point, capped at `0.01 * max(1, |u*|)`, or `0.001 * max(1, |u*|)` where the Hopf
-      point has no Lyapunov coefficient; if that first cycle cannot be corrected, 10 and 100
-      times smaller ones are tried.
+      Hopf point, capped at `0.01 * max(1, |u*|)` (the cap itself where the Hopf point has
+      no Lyapunov coefficient); if that first cycle cannot be corrected, 10 and 100 times
+      smaller ones are tried.
     - `ds`, `ds_max`, `max_steps`, `direction`, `algorithm`: as in `continue_equilibria`;
       `direction` defaults to away from the Hopf point, else to increasing `p`.
     - `u_scale`, `p_scale`: arclength scaling (defaults: ten times the start cycle's
