@@ -12,6 +12,7 @@ import jax.numpy as jnp
 
 from .._custom_types import Array, Lens, Params, VectorField
 from .._misc import as_param
+from ._newton import value_and_jacfwd
 
 
 class StableLens:
@@ -97,13 +98,8 @@ class AbstractContinuationProblem(eqx.Module):
         evaluate its Jacobian more cheaply than to the residual's accuracy (Newton's method
         converges to the root of `G` with any good enough approximation of `G'`)."""
         m = u.shape[0]
-
-        def both(z):
-            g = self.residual(z[:m], z[m])
-            return g, g
-
-        jac, g = jax.jacfwd(both, has_aux=True)(jnp.concatenate([u, p[None]]))
-        return g, jac
+        return value_and_jacfwd(lambda z: self.residual(z[:m], z[m]),
+                                jnp.concatenate([u, p[None]]))
 
     def observe(self, u: Array, p: Array, jac_u: Array):
         """Per-point data (a PyTree of arrays) stored along the branch. Default: nothing."""

@@ -24,6 +24,7 @@ the normal form: near the Hopf point the cycle is `u* + 2 Re(z q e^{i omega t})`
 `|z|^2 = -(p - p*) Re(lambda'(p*)) / (omega l1)` (Kuznetsov 2004, sec. 3.5).
 """
 
+import collections
 import dataclasses
 import time
 
@@ -392,9 +393,9 @@ def _fold_secant(problem, alg, za, zb, ga, gb, p_span, max_steps, strategy: Fold
 # -- the driver ------------------------------------------------------------------------------
 
 
-# (kind, bracket index, p, converged, wall s) of every special point located in this process
-# (benchmarks/branch_profile.py reads it).
-LOCATE_TIMES: list = []
+# (kind, bracket index, p, converged, wall s) of the special points located in this process,
+# the latest 1000 (benchmarks/branch_profile.py reads it).
+LOCATE_TIMES: collections.deque = collections.deque(maxlen=1000)
 
 
 def _finalize(problem: CycleProblem, alg: PALC, raw: RawBranch, events, locate_newton, p_span,
