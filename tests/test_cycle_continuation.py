@@ -124,13 +124,16 @@ def two_oscillators(t, y, params):
     return jnp.stack([g1 * x1 - y1, g1 * y1 + x1, g2 * x2 - w2 * y2, g2 * y2 + w2 * x2])
 
 
-def test_neimark_sacker_detection():
+@pytest.mark.parametrize("fold_locator", ["newton", "secant"])
+def test_neimark_sacker_detection(fold_locator):
+    # "newton" (the default below 20 states) locates the torus point by cycles at fixed mu,
+    # "secant" (the default above) by corrector steps along the branch.
     params = {"mu": jnp.array(-0.2), "w2": jnp.array(np.sqrt(2.0))}
     flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
     cyc = rj.find_cycle(two_oscillators, jnp.array([1.0, 0.0, 0.0, 0.0]), params,
                         section=rj.PoincareSection(index=1), period_guess=2 * np.pi, flow=flow)
     cb = rj.continue_cycles(two_oscillators, cyc, params, mu_lens, p_span=(-0.2, 0.2),
-                            flow=flow, max_steps=30, p_scale=0.05)
+                            flow=flow, max_steps=30, p_scale=0.05, fold_locator=fold_locator)
     ns = [s for s in cb.special_points if s.kind == "neimark_sacker"]
     assert len(ns) == 1 and ns[0].converged
     assert abs(ns[0].p) < 1e-9

@@ -320,12 +320,16 @@ def _weights(alg: PALC, m: int):
 
 
 def _fold_secant(problem, alg, za, zb, ga, gb, p_span, max_steps, strategy: FoldSecant,
-                 col: int = 0):
+                 col: int = 0, test=None):
     """Illinois iteration on the test function `col` of the step (0: `tau_p`, for a fold;
-    1: the bordered determinant, for a branch point) between the branch points
+    1: the bordered determinant, for a branch point), or on `test(state) -> float` (a
+    multiplier test, for a period doubling or a torus bifurcation), between the branch points
     `za = (u, p, tau)` and `zb` (test values `ga`, `gb` of opposite signs). Returns
     `(state, converged, precision, iterations)`, `state` the last corrected point's
     `ContinuationState` (None if the first correction failed)."""
+    if test is None:
+        def test(state):
+            return float(state.tests[col])
     m = np.shape(za[0])[0]
     w = _weights(alg, m)
 
@@ -353,7 +357,7 @@ def _fold_secant(problem, alg, za, zb, ga, gb, p_span, max_steps, strategy: Fold
         best = st
         xc = np.concatenate([np.asarray(st.u), np.asarray(st.p).reshape(1)])
         tc = np.asarray(st.tau)
-        gc = float(st.tests[col])
+        gc = float(test(st))
         pc = float(xc[m])
         if not (np.isfinite(gc) and np.all(np.isfinite(xc))):
             break
@@ -372,8 +376,8 @@ def _fold_secant(problem, alg, za, zb, ga, gb, p_span, max_steps, strategy: Fold
         slope = (gc - g_prev) / ds if ds != 0 else np.nan
         dp = abs(pc - float(x_prev[m]))
         vertex = gc * gc / (2.0 * abs(slope)) if np.isfinite(slope) and slope != 0 else np.inf
-        if col != 0:  # p is not stationary at a branch point: its change is the error
-            vertex = 0.0
+        if col != 0:  # p is not stationary at a branch point (or a PD, NS point): its
+            vertex = 0.0  # change is the error
         precision = dp
         tol = strategy.rtol * (1.0 + abs(pc))
         if gc == 0.0 or (dp <= tol and vertex <= tol):
@@ -540,6 +544,37 @@ def _locate_fold_secant(problem, alg, raw, i, n, p_span, max_steps, strategy,
                              bool(ok), float(precision), v / np.linalg.norm(v))
 
 
+# A multiplier test carries the error of the monodromy (the Jacobian flow's tolerance), so a
+# period doubling or torus point is located to this relative precision in p, not to 1e-10.
+_MULTIPLIER_RTOL = 1e-8
+
+
+def _locate_multiplier_secant(problem, alg, raw, i, kind, test, n, p_span, max_steps,
+                              strategy: FoldSecant):
+    """A period doubling or torus bifurcation between branch points `i` and `i + 1`, by the
+    Illinois iteration of `FoldSecant` along the branch (each iterate a corrector step of the
+    run's compiled program) on the multiplier test: unlike a correction at fixed `p`, this
+    goes through a fold next to the point, where cycles at fixed `p` are (near) singular."""
+    def g(state):
+        return test(np.asarray(state.observed["multipliers"]))[0]
+
+    ga, _ = test(raw.observed["multipliers"][i])
+    gb, _ = test(raw.observed["multipliers"][i + 1])
+    if not (np.isfinite(ga) and np.isfinite(gb)) or ga * gb > 0:
+        return None
+    za = (raw.u[i], raw.p[i], raw.tau[i])
+    zb = (raw.u[i + 1], raw.p[i + 1], raw.tau[i + 1])
+    rule = FoldSecant(max_iter=strategy.max_iter, rtol=max(strategy.rtol, _MULTIPLIER_RTOL))
+    st, ok, precision, _ = _fold_secant(problem, alg, za, zb, ga, gb, p_span, max_steps, rule,
+                                        col=-1, test=g)
+    if st is None:
+        return None
+    u = np.asarray(st.u)
+    _, mult = test(np.asarray(st.observed["multipliers"]))
+    return CycleSpecialPoint(kind, float(st.p), u[:n], float(u[n]), i, mult, bool(ok),
+                             float(precision))
+
+
 def _locate_one(problem, alg, raw, i, kind, newton, n, p_span, max_steps,
                 fold_locator=FoldNewton()):
     if kind in ("fold", "branch_point") and isinstance(fold_locator, FoldSecant):
@@ -568,6 +603,9 @@ def _locate_one(problem, alg, raw, i, kind, newton, n, p_span, max_steps,
                                  bool(loc.converged), float(loc.precision),
                                  np.asarray(loc.extra))
     test = _pd_test if kind == "period_doubling" else _ns_test
+    if isinstance(fold_locator, FoldSecant):
+        return _locate_multiplier_secant(problem, alg, raw, i, kind, test, n, p_span,
+                                         max_steps, fold_locator)
     out = _secant_locate(problem, raw, i, test, newton)
     if out is None:
         return None
