@@ -28,6 +28,10 @@ class RESULTS(eqx.Enumeration):
     closed_loop = "The branch returned to its starting point (closed loop)."
     newton_failed = "Newton's method did not converge."
     not_located = "A special point was detected but its extended system did not converge."
+    not_requested = (
+        "A special point was detected between two branch points and not located (it is not "
+        "in `locate`); its values are interpolated from the bracket."
+    )
     no_hopf_point = (
         "No Hopf point in `v_range`: the stationary solution is stable throughout or unstable "
         "from the start."

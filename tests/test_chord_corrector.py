@@ -86,6 +86,7 @@ def _check_exact(cb):
     return fold
 
 
+@pytest.mark.slow  # default-suite time (CI): run by `pytest -m slow`
 def test_chord_matches_newton_on_exact_cycles():
     """Both rules land on the exact cycles and fold; the chord needs ~1 Jacobian a point."""
     chord_cb, chord_primal = _subcritical_branch(Chord())

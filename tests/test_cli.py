@@ -104,6 +104,7 @@ def test_critical_speed_summary_schema(capsys, tmp_path):
     assert saved["critical_speeds"].v_lin == pytest.approx(speeds["v_lin_m_s"], abs=0)
 
 
+@pytest.mark.slow  # default-suite time (CI): run by `pytest -m slow`
 def test_diagram_from_saved_results(capsys, tmp_path):
     cs, _ = compute_toy()
     path = rj.io.save({"critical_speeds": cs, "model": "toy", "state_names": ("x", "u"),

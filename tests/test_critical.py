@@ -66,6 +66,7 @@ def test_direct_solves_and_derivatives_exact(exact_cs):
         assert abs(float(j_nlin[k]) - exact_nlin[k]) < 1e-6, k
 
 
+@pytest.mark.slow  # default-suite time (CI): run by `pytest -m slow`
 def test_vmap_of_direct_solve_equals_loop(exact_cs):
     problem, cs = exact_cs
     a_values = jnp.linspace(1.8, 2.1, 4)
@@ -140,6 +141,7 @@ def test_wheelset_gradients_match_finite_differences(wheelset):
         assert abs(float(grad) - fd) < 1e-4 * abs(fd), (name, float(grad), fd)
 
 
+@pytest.mark.slow  # default-suite time (CI): run by `pytest -m slow`
 def test_tune_reaches_the_analytic_optimum(exact_cs):
     problem, cs = exact_cs
 
@@ -187,6 +189,7 @@ def test_structured_jacobians_equal_jacfwd(exact_cs):
                                atol=1e-9)
 
 
+@pytest.mark.slow  # default-suite time (CI): run by `pytest -m slow`
 def test_warm_started_sweeps_equal_single_calls(exact_cs):
     # rj.sweep(carry=True) of the warm-started solves (one Newton solve from the grid
     # neighbour) gives the single-point functions' roots; both equal the exact critical speeds.

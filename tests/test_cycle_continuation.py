@@ -71,6 +71,30 @@ def test_subcritical_from_hopf_through_fold():
     assert np.all(np.min(np.abs(np.asarray(cb.multipliers) - 1), axis=1) < 1e-6)
 
 
+def test_locate_only_what_is_asked():
+    # The fold at mu = -1 exactly: detected either way; located only when asked.
+    params = subcritical_params(-0.5)
+    h = _hopf(hopf_cartesian, jnp.zeros(2), params)
+    flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
+    runs = {locate: rj.continue_cycles(hopf_cartesian, h, params, mu_lens,
+                                       p_span=(-1.2, -0.02), flow=flow, max_steps=80,
+                                       locate=locate)
+            for locate in ((), "lowest_fold")}
+    (bracketed,) = runs[()].fold_points()
+    assert bracketed.result == rj.RESULTS.not_requested and not bracketed.converged
+    i = bracketed.index
+    r = np.asarray(runs[()].amplitude[:, 0])
+    # The bracket holds the exact fold (r = 1: unstable cycles r < 1 on one side).
+    assert (r[i] - 1.0) * (r[i + 1] - 1.0) < 0
+    assert abs(bracketed.p + 1.0) <= max(abs(float(runs[()].p[j]) + 1.0) for j in (i, i + 1))
+    (fold,) = runs["lowest_fold"].fold_points()
+    assert fold.converged and fold.result == rj.RESULTS.successful
+    assert abs(fold.p + 1.0) < 1e-8
+    with pytest.raises(ValueError, match="locate"):
+        rj.continue_cycles(hopf_cartesian, h, params, mu_lens, p_span=(-1.2, -0.02),
+                           flow=flow, locate="folds")
+
+
 def test_stiff_variant_fast_multiplier():
     params = subcritical_params(-0.5)
     h = _hopf(stiff_hopf_field, jnp.zeros(3), params)

@@ -143,6 +143,7 @@ def test_bad_fold_locator_raises_before_running(hopf):
         _branch(hopf, "bogus", None)
 
 
+@pytest.mark.slow  # default-suite time (CI): run by `pytest -m slow`
 def test_auto_takes_the_secant_on_a_large_problem(monkeypatch):
     # 22 states: "auto" must not build the fold system (nested forward mode).
     def refuse(*args, **kwargs):

@@ -56,6 +56,7 @@ def _execute(name):
     return nb
 
 
+@pytest.mark.slow  # default-suite time (CI): run by `pytest -m slow`
 def test_first_notebook_runs():
     nb = _execute(DEFAULT)
     text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code"

@@ -7,6 +7,7 @@ import textwrap
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import railjax as rj
 
@@ -57,6 +58,7 @@ def test_grid_sweep_shape():
     np.testing.assert_allclose(res.outputs, np.arange(3.0)[:, None] * 10 + np.arange(4.0))
 
 
+@pytest.mark.slow  # default-suite time (CI): run by `pytest -m slow`
 def test_sharded_sweep_on_four_host_devices_equals_unsharded():
     code = textwrap.dedent(f"""
         import os, sys

@@ -42,6 +42,10 @@ def add_model_arguments(p: argparse.ArgumentParser, v_default=(5.0, 150.0)) -> N
                         "lateral displacement y_ws1)")
     p.add_argument("--no-cycles", action="store_true",
                    help="skip the limit-cycle branch (v_lin only, much faster)")
+    p.add_argument("--locate-all", action="store_true",
+                   help="locate every special point of the hunting branch (folds, torus, "
+                        "period doubling), not only the fold at v_nlin; the others are "
+                        "otherwise reported between the two branch points around them")
     p.add_argument("--speed-unit", choices=("m/s", "km/h"), default="m/s",
                    help="speed unit of the plots (default m/s)")
     add_output_arguments(p)
@@ -66,7 +70,9 @@ def compute_critical(args, progress: Progress):
                         f"{v_range[0]:g}-{v_range[1]:g} m/s (the first run compiles)",
                         live=False):
         cs = rj.critical_speeds(model, v_range=v_range, cycles=not args.no_cycles,
-                                state=args.state, progress=not progress.quiet)
+                                state=args.state, progress=not progress.quiet,
+                                locate="all" if getattr(args, "locate_all", False)
+                                else "lowest_fold")
     return model, overrides, v_range, cs
 
 
@@ -112,7 +118,9 @@ def _summary(command, model, overrides, v_range, cs, files) -> dict:
                            for s in cs.equilibria.special_points],
             "cycles": [] if cs.cycles is None else [
                 {"kind": s.kind, "speed_m_s": s.p, "period_s": s.period,
-                 "converged": s.converged} for s in cs.cycles.special_points],
+                 "converged": s.converged,
+                 "located": not bool(s.result == rj.RESULTS.not_requested)}
+                for s in cs.cycles.special_points],
         },
         "files": sorted(files),
     }

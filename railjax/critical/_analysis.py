@@ -100,6 +100,7 @@ def critical_speeds(
     max_steps_cycles: int = 150,
     fold_locator="auto",
     jacobian_flow="auto",
+    locate="lowest_fold",
     progress: bool = False,
     lyapunov: bool = False,
     callback=None,
@@ -128,6 +129,11 @@ def critical_speeds(
       `continue_cycles`): "auto" takes the secant on the branch's tangent for models of more
       than 20 states (the coach: first derivatives only, a few corrector steps of the run's
       compiled program) and the fold system below.
+    - `locate`: which special points of the hunting branch are located (see
+      `continue_cycles`): "lowest_fold" (default: only the fold that is `v_nlin`; the other
+      folds, torus and period-doubling points are detected and reported bracketed between
+      two branch points, `RESULTS.not_requested`), "all", or a tuple of kinds. On the coach
+      each further located point costs about as much as 5-30 branch steps.
     - `jacobian_flow`: the `Flow` of the shooting corrector's Jacobians (see
       `continue_cycles`): "auto" takes `flow` at 100x looser tolerances for models of more
       than 20 states (the branch points keep `flow`'s accuracy; the Floquet multipliers
@@ -187,7 +193,7 @@ def critical_speeds(
     cb = continue_cycles(f, h, params, where, p_span=(v_lo, v_hi), flow=flow,
                          amplitude=amplitude, max_steps=max_steps_cycles,
                          fold_locator=fold_locator, jacobian_flow=jacobian_flow,
-                         progress=progress, callback=callback)
+                         locate=locate, progress=progress, callback=callback)
     t_cyc = time.perf_counter() - t0
     diagnostics["cycles"] = {"points": int(cb.num_points), "steps": int(cb.num_steps),
                              "newton_iterations": int(np.sum(cb.newton_iterations)),

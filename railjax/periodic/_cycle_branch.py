@@ -402,8 +402,38 @@ def _fold_secant(problem, alg, za, zb, ga, gb, p_span, max_steps, strategy: Fold
 LOCATE_TIMES: collections.deque = collections.deque(maxlen=1000)
 
 
+def _bracketed(raw, i, kind, test_value, n):
+    """A special point detected between branch points `i` and `i + 1` and not located: its
+    point interpolated linearly in the test function, `RESULTS.not_requested`."""
+    a, b = test_value(i), test_value(i + 1)
+    t = a / (a - b) if np.isfinite(a) and np.isfinite(b) and a != b else 0.5
+    u = (1 - t) * np.asarray(raw.u[i]) + t * np.asarray(raw.u[i + 1])
+    p = (1 - t) * float(raw.p[i]) + t * float(raw.p[i + 1])
+    mult = _critical_multiplier(np.asarray(raw.observed["multipliers"][i + 1]))
+    if kind in ("period_doubling", "neimark_sacker"):
+        test = _pd_test if kind == "period_doubling" else _ns_test
+        mult = test(np.asarray(raw.observed["multipliers"][i + 1]))[1]
+    return CycleSpecialPoint(kind, float(p), u[:n], float(u[n]), i, mult, False,
+                             abs(float(raw.p[i + 1]) - float(raw.p[i])),
+                             result=RESULTS.not_requested)
+
+
+def _locate_which(locate, events, tau_p, p, k):
+    """The brackets `(i, kind)` to locate: every detected one for `locate="all"`, those of
+    the kinds in a tuple, or for "lowest_fold" the fold bracket of lowest `p` only."""
+    if locate == "all":
+        return None
+    if locate == "lowest_fold":
+        folds = [i for i in range(k - 1) if tau_p[i] * tau_p[i + 1] < 0]
+        if not folds:
+            return set()
+        i = min(folds, key=lambda j: min(p[j], p[j + 1]))
+        return {(i, "fold")}
+    return {(i, kind) for i in range(k - 1) for kind in locate}
+
+
 def _finalize(problem: CycleProblem, alg: PALC, raw: RawBranch, events, locate_newton, p_span,
-              max_steps, fold_locator=None):
+              max_steps, fold_locator=None, locate="all"):
     raw = jax.tree_util.tree_map(np.asarray, raw)  # host side: no eager jax ops to compile
     k = int(raw.num_points)
     n = raw.u.shape[1] - 1
@@ -413,6 +443,13 @@ def _finalize(problem: CycleProblem, alg: PALC, raw: RawBranch, events, locate_n
     tau_p = np.asarray(raw.tests[:k, 0])
     det = np.asarray(raw.tests[:k, 1])
     fold_locator = fold_locator_for("auto" if fold_locator is None else fold_locator, n)
+    wanted = _locate_which(locate, events, tau_p, np.asarray(raw.p[:k]), k)
+    tests = {
+        "fold": lambda j: tau_p[j],
+        "branch_point": lambda j: det[j],
+        "period_doubling": lambda j: _pd_test(mu[j])[0],
+        "neimark_sacker": lambda j: _ns_test(mu[j])[0],
+    }
     for i in range(k - 1):
         found = []
         if "fold" in events and tau_p[i] * tau_p[i + 1] < 0:
@@ -426,6 +463,9 @@ def _finalize(problem: CycleProblem, alg: PALC, raw: RawBranch, events, locate_n
                 if np.isfinite(a) and np.isfinite(b) and a * b < 0:
                     found.append(kind)
         for kind in found:
+            if wanted is not None and (i, kind) not in wanted:
+                special.append(_bracketed(raw, i, kind, tests[kind], n))
+                continue
             t0 = time.perf_counter()
             sp = _locate_one(problem, alg, raw, i, kind, locate_newton, n, p_span, max_steps,
                              fold_locator)
@@ -633,6 +673,7 @@ def continue_cycles(
     u_scale: float | None = None,
     p_scale: float | None = None,
     events=("fold", "period_doubling", "neimark_sacker", "branch_point"),
+    locate="all",
     fold_locator="auto",
     jacobian_flow="auto",
     callback=None,
@@ -666,7 +707,11 @@ def continue_cycles(
       `direction` defaults to away from the Hopf point, else to increasing `p`.
     - `u_scale`, `p_scale`: arclength scaling (defaults: ten times the start cycle's
       amplitude, a tenth of `p_span`).
-    - `events`: the special points to detect and locate.
+    - `events`: the special points to detect.
+    - `locate`: which detected points are located: "all" (default), a tuple of kinds, or
+      "lowest_fold" (only the fold of lowest `p`: a nonlinear critical speed, at the cost of
+      one location). The others are reported bracketed, interpolated between the two branch
+      points around them, with `result = RESULTS.not_requested` and `converged = False`.
     - `fold_locator`: how folds of cycles are located: "secant" (`FoldSecant`: a secant
       iteration on the tangent's parameter component along the branch, each iterate one
       corrector step of the run's compiled program; first derivatives only), "newton"
@@ -696,6 +741,11 @@ def continue_cycles(
     if p_span.shape != (2,) or p_span[0] >= p_span[1]:
         raise ValueError(f"p_span must be (p_min, p_max) with p_min < p_max, got {p_span}")
     check_lens(params, where)
+    kinds = ("fold", "period_doubling", "neimark_sacker", "branch_point")
+    if not (isinstance(locate, str) and locate in ("all", "lowest_fold")) and not (
+            isinstance(locate, tuple) and all(k in kinds for k in locate)):
+        raise ValueError(f'locate must be "all", "lowest_fold" or a tuple of kinds from '
+                         f"{kinds}, got {locate!r}")
     if flow is None:
         # Explicit by default: shooting integrates one period many times, and Tsit5 costs
         # ~100x less per step than Kvaerno5 here; pass `flow=rj.Flow()` for stiff models.
@@ -764,7 +814,7 @@ def continue_cycles(
         raise ValueError("the branch collapsed onto the equilibrium (zero amplitude)")
     n_unst, special = _finalize(problem, algorithm, raw, tuple(events),
                                 optx.Newton(rtol=1e-11, atol=1e-11), jnp.asarray(p_span),
-                                max_steps, fold_locator)
+                                max_steps, fold_locator, locate)
     raise_if(throw, raw.result, "continue_cycles: the run ended abnormally", ok=_STOPPED_OK)
     return CycleBranch(
         p=raw.p[:k],
