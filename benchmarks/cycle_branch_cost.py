@@ -76,9 +76,10 @@ def run_branch(f, cyc, params, where, span, rule, max_steps, amp0, jacobian_flow
         corrector=optx.Newton(rtol=1e-9, atol=1e-9),
         stepsize=rj.NewtonCountStepSize(ds=0.1, ds_min=1e-7, ds_max=1.0),
         u_scale=10.0 * amp0, p_scale=float(span[1] - span[0]) / 10, jacobian_rule=rule)
-    primal = []
+    primal, stamps = [], []
 
     def count(state):
+        stamps.append((time.perf_counter(), bool(state.accepted)))
         if bool(state.accepted):
             primal.append(int(state.num_residual))
 
@@ -89,8 +90,15 @@ def run_branch(f, cyc, params, where, span, rule, max_steps, amp0, jacobian_flow
     wall = time.perf_counter() - t0
     k = int(cb.num_points)
     jacs = np.asarray(cb.newton_iterations[:k])
-    # The first point is the start correction (Newton, no chord): reported apart.
+    # The first point is the start correction (Newton, no chord): reported apart. The time
+    # of a step is the interval between callbacks (the first includes compilation), so the
+    # median over the accepted steps after the first is a warm cost even in a first call.
+    times = np.diff([t0] + [t for t, _ in stamps])
+    acc = np.array([a for _, a in stamps], dtype=bool)
+    later = times[1:][acc[1:]] if len(times) > 1 else np.array([])
     return {
+        "step_median_s": float(np.median(later)) if later.size else float("nan"),
+        "first_step_s": float(times[0]) if len(times) else float("nan"),
         "points": k,
         "steps": int(cb.num_steps),
         "result": str(cb.result),
@@ -126,8 +134,8 @@ def measure(name, args, flow):
     mono = jax.jit(jax.jacfwd(lambda yy, p: flow.flow(f, yy, p, period)))
     jax.block_until_ready(primal(y, params))
     jax.block_until_ready(mono(y, params))
-    row["primal_flow_s"] = timed(lambda: primal(y, params))
-    row["monodromy_s"] = timed(lambda: mono(y, params))
+    row["primal_flow_s"] = timed(lambda: primal(y, params), args.repeats)
+    row["monodromy_s"] = timed(lambda: mono(y, params), args.repeats)
     # One Newton iteration of the corrector: the residual at `flow` and the Jacobian at the
     # Jacobian flow (`continue_cycles`' choice for this model unless --jacobian-flow same).
     jflow = jacobian_flow_for(args.jacobian_flow, flow, model.n_states)
@@ -139,8 +147,8 @@ def measure(name, args, flow):
     resid = jax.jit(problem.residual)
     jax.block_until_ready(both(u, p0))
     jax.block_until_ready(resid(u, p0))
-    row["newton_iteration_s"] = timed(lambda: both(u, p0))
-    row["residual_s"] = timed(lambda: resid(u, p0))
+    row["newton_iteration_s"] = timed(lambda: both(u, p0), args.repeats)
+    row["residual_s"] = timed(lambda: resid(u, p0), args.repeats)
     span = (speed - args.half_span, speed + args.half_span)
     amp0 = float(np.max(np.asarray(cyc.amplitude)))
     rules = {"chord": Chord(broyden=False), "broyden": Chord(), "newton": FullNewton()}
@@ -152,6 +160,7 @@ def measure(name, args, flow):
                 if args.warm else first)
         warm["first_call_s"] = first["wall_s"]
         warm["cost_per_point_in_monodromies"] = warm["wall_per_point_s"] / row["monodromy_s"]
+        warm["step_in_monodromies"] = warm["step_median_s"] / row["monodromy_s"]
         row[label] = warm
         print(label, {k: v for k, v in warm.items() if k not in ("p", "period")}, flush=True)
     return row
@@ -166,6 +175,8 @@ def main():
     ap.add_argument("--transient", type=float, default=3.0, help="s of simulation")
     ap.add_argument("--half-span", type=float, default=4.0, help="m/s either side")
     ap.add_argument("--max-steps", type=int, default=12)
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="timings of the flow, monodromy and one Newton iteration (median)")
     ap.add_argument("--jacobian-flow", choices=["auto", "same"], default="auto",
                     help="the corrector's Jacobian flow: continue_cycles' default, or `flow`")
     ap.add_argument("--no-warm", dest="warm", action="store_false",

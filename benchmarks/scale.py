@@ -13,10 +13,15 @@ Hopf frequency (a hunting-like trajectory, not a converged limit cycle). Measure
 - compile times of both;
 - the number of Floquet multipliers of that trajectory with `|mu| > 1e-3` (the size of the
   dominant subspace that a matrix-free method would have to resolve);
-- the growth exponent `b` of the cost in n: least-squares fit `cost ~ n^b` over the models.
+- the growth exponent `b` of the cost in n: least-squares fit `cost ~ n^b` over the models;
+- from `cycle_branch_cost.py`'s results (`--branch-costs`, files of its JSON; the Broyden
+  rule, the default): the cost of one branch point (median accepted step of a short hunting
+  branch, each a corrector with Jacobian flow "auto") and of one corrector Newton iteration
+  (residual plus Jacobian), and the growth exponent of the cost per branch point.
 
     python benchmarks/scale.py                        # all four models -> results/scale.json
     python benchmarks/scale.py --models coach coach-3d --repeats 3
+    python benchmarks/scale.py --branch-costs results/cycle_branch_cost*.json
 
 The machine's load average is recorded before and after (the timings are wall times).
 """
@@ -90,6 +95,22 @@ def growth(rows, key):
     return float(np.polyfit(n, c, 1)[0])
 
 
+def branch_costs(files):
+    """{model: (branch point s, Newton iteration s, points)} from cycle_branch_cost.py runs
+    (the later file wins)."""
+    out = {}
+    for name in files:
+        path = pathlib.Path(name)
+        if not path.exists():
+            continue
+        for row in json.loads(path.read_text()).get("rows", []):
+            run = row.get("broyden")
+            if run and np.isfinite(run.get("step_median_s", np.nan)):
+                out[row["model"]] = (run["step_median_s"], row.get("newton_iteration_s"),
+                                     run["points"])
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--models", nargs="*", default=["bogie-s1002", "coach", "coach-3d",
@@ -98,7 +119,12 @@ def main():
     ap.add_argument("--amplitude", type=float, default=3e-3, help="m, y_ws1 of the start")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", default=str(RESULTS))
+    ap.add_argument("--branch-costs", nargs="*",
+                    default=[str(RESULTS.parent / "cycle_branch_cost.json"),
+                             str(RESULTS.parent / "cycle_branch_cost_large.json")],
+                    help="cycle_branch_cost.py result files (per branch point costs)")
     args = ap.parse_args()
+    costs = branch_costs(args.branch_costs)
     flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
     out = {
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
@@ -114,6 +140,8 @@ def main():
           f"{'ratio':>6} {'|mu|>1e-3':>9}")
     for name in args.models:
         r = measure(name, args.ratio, args.amplitude, args.repeats, flow)
+        if name in costs:
+            r["branch_point_s"], r["newton_iteration_s"], r["branch_points"] = costs[name]
         out["rows"].append(r)
         s = r["steps"]
         steps = f"{s['num_accepted']}+{s['num_rejected']}"
@@ -122,10 +150,17 @@ def main():
               f"{r['monodromy_over_flow']:>6.1f} {r['multipliers_above_1e-3']:>9}", flush=True)
         out["growth_exponent_primal"] = growth(out["rows"], "primal_flow_s")
         out["growth_exponent_monodromy"] = growth(out["rows"], "monodromy_s")
+        out["growth_exponent_branch_point"] = growth(
+            [q for q in out["rows"] if "branch_point_s" in q], "branch_point_s")
         out["load_average_after"] = list(os.getloadavg())
         pathlib.Path(args.out).write_text(json.dumps(out, indent=1))
+    for r in out["rows"]:
+        if "branch_point_s" in r:
+            print(f"{r['model']:<12} branch point {r['branch_point_s']:.3f} s, Newton "
+                  f"iteration {r['newton_iteration_s']:.3f} s ({r['branch_points']} points)")
     print(f"growth exponent in n: primal {out['growth_exponent_primal']}, "
-          f"monodromy {out['growth_exponent_monodromy']}; load average {os.getloadavg()}")
+          f"monodromy {out['growth_exponent_monodromy']}, branch point "
+          f"{out['growth_exponent_branch_point']}; load average {os.getloadavg()}")
 
 
 if __name__ == "__main__":
