@@ -44,6 +44,9 @@ def main():
                     help="a kernel-store folder (default: a fresh temporary one)")
     ap.add_argument("--jacobian-flow", choices=["auto", "same"], default="auto",
                     help="critical_speeds' jacobian_flow: its default, or the shooting flow")
+    ap.add_argument("--jacobian-loosen", type=float, default=None,
+                    help="experiment: Jacobian flow = the shooting flow with rtol and atol "
+                         "times this factor (overrides --jacobian-flow)")
     ap.add_argument("--cycle-ds-max", type=float, default=None,
                     help="experiment: continue_cycles' ds_max (default: its own)")
     ap.add_argument("--tag", default="")
@@ -73,9 +76,17 @@ def main():
             "residuals": int(state.num_residual),
         })
 
+    jacobian_flow = None if args.jacobian_flow == "same" else "auto"
+    if args.jacobian_loosen is not None:
+        import dataclasses
+
+        import diffrax as dfx
+
+        flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)  # critical_speeds' default
+        jacobian_flow = dataclasses.replace(flow, rtol=flow.rtol * args.jacobian_loosen,
+                                            atol=flow.atol * args.jacobian_loosen)
     res = rj.critical_speeds(model, v_range=tuple(args.v_range), max_steps_cycles=args.max_steps,
-                             callback=callback,
-                             jacobian_flow=None if args.jacobian_flow == "same" else "auto")
+                             callback=callback, jacobian_flow=jacobian_flow)
     total = time.perf_counter() - t_start
     diag = res.diagnostics
     t_eq = diag["equilibria"]["wall_s"]
@@ -86,7 +97,8 @@ def main():
     t_last = steps[-1]["t"] if steps else t_eq
     summary = {
         "model": args.model, "n_states": model.n_states, "v_range": list(args.v_range),
-        "jacobian_flow": args.jacobian_flow, "cycle_ds_max": args.cycle_ds_max,
+        "jacobian_flow": args.jacobian_flow, "jacobian_loosen": args.jacobian_loosen,
+        "cycle_ds_max": args.cycle_ds_max,
         "result": str(res.result),
         "cycle_result": diag["cycles"]["result"], "p_last": steps[-1]["p"] if steps else None,
         "v_lin": float(res.v_lin), "v_nlin": float(res.v_nlin),

@@ -37,6 +37,7 @@ import jax  # noqa: E402
 jax.config.update("jax_enable_x64", True)
 
 import diffrax as dfx  # noqa: E402
+import equinox as eqx  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 import optimistix as optx  # noqa: E402
@@ -143,12 +144,13 @@ def measure(name, args, flow):
     problem = CycleProblem(f, params, model.speed, cyc.section, flow, jacobian_flow=jflow)
     u = jnp.concatenate([y, period[None]])
     p0 = jnp.asarray(np.float64(speed))
-    both = jax.jit(problem.residual_and_jacobian)
-    resid = jax.jit(problem.residual)
-    jax.block_until_ready(both(u, p0))
-    jax.block_until_ready(resid(u, p0))
-    row["newton_iteration_s"] = timed(lambda: both(u, p0), args.repeats)
-    row["residual_s"] = timed(lambda: resid(u, p0), args.repeats)
+    # The problem is a pytree holding arrays (the parameters): an argument, not a static.
+    both = eqx.filter_jit(lambda pr, uu, pp: pr.residual_and_jacobian(uu, pp))
+    resid = eqx.filter_jit(lambda pr, uu, pp: pr.residual(uu, pp))
+    jax.block_until_ready(both(problem, u, p0))
+    jax.block_until_ready(resid(problem, u, p0))
+    row["newton_iteration_s"] = timed(lambda: both(problem, u, p0), args.repeats)
+    row["residual_s"] = timed(lambda: resid(problem, u, p0), args.repeats)
     span = (speed - args.half_span, speed + args.half_span)
     amp0 = float(np.max(np.asarray(cyc.amplitude)))
     rules = {"chord": Chord(broyden=False), "broyden": Chord(), "newton": FullNewton()}

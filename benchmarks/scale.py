@@ -120,8 +120,7 @@ def main():
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", default=str(RESULTS))
     ap.add_argument("--branch-costs", nargs="*",
-                    default=[str(RESULTS.parent / "cycle_branch_cost.json"),
-                             str(RESULTS.parent / "cycle_branch_cost_large.json")],
+                    default=sorted(str(q) for q in RESULTS.parent.glob("cycle_branch_cost*.json")),
                     help="cycle_branch_cost.py result files (per branch point costs)")
     args = ap.parse_args()
     costs = branch_costs(args.branch_costs)

@@ -60,7 +60,8 @@ class CycleSpecialPoint(eqx.Module):
     `y0` (point on the section), `period`, `index` (last branch point before it),
     `multiplier` (the critical Floquet multiplier, complex), `converged`, `precision`
     (residual of the extended system, or the last secant step in `p`), `null_vector`,
-    `result` (`RESULTS.successful` or `RESULTS.not_located`, from `converged` when not given).
+    `result` (`RESULTS.successful`, `RESULTS.not_located`, from `converged` when not given, or
+    `RESULTS.not_requested` for a point detected and left bracketed, see `locate`).
     """
 
     kind: str = eqx.field(static=True)
