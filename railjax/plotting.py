@@ -20,6 +20,7 @@ and the fold of cycles (`v_nlin`) marked with their speeds.
 
 import numpy as np
 
+from ._results import RESULTS
 from .continuation._branch import state_index as _state_index
 
 _SPEED_FACTORS = {"m/s": 1.0, "km/h": 3.6}
@@ -89,6 +90,11 @@ def _nearest_amplitude(cycles, sp, i_state: int) -> float:
     amp = np.asarray(cycles.amplitude)[:, i_state]
     i = min(max(sp.index, 0), len(amp) - 1)
     return float(0.5 * (amp[i] + amp[min(i + 1, len(amp) - 1)]))
+
+
+def _bracketed(sp) -> bool:
+    result = getattr(sp, "result", None)
+    return result is not None and bool(result == RESULTS.not_requested)
 
 
 def _distinct(points, rtol: float = 1e-6) -> list:
@@ -215,7 +221,9 @@ def plot_bifurcation_diagram(
                           key=lambda sp: sp.p)
             if not rest:
                 continue
-            values = ", ".join(f"{xs * sp.p:.4g}" for sp in rest[:4])
+            # "~" marks a point detected and left between its branch points (`locate`).
+            values = ", ".join(("~" if _bracketed(sp) else "") + f"{xs * sp.p:.4g}"
+                               for sp in rest[:4])
             values += ", ..." if len(rest) > 4 else ""
             unit = "" if parameter_label else f" {speed_unit}"
             for k, sp in enumerate(rest):
