@@ -398,6 +398,9 @@ def _fold_secant(problem, alg, za, zb, ga, gb, p_span, max_steps, strategy: Fold
 # -- the driver ------------------------------------------------------------------------------
 
 
+# The special points of a cycle branch, in the order they are reported within a bracket.
+_CYCLE_EVENTS = ("fold", "branch_point", "period_doubling", "neimark_sacker")
+
 # (kind, bracket index, p, converged, wall s) of the special points located in this process,
 # the latest 1000 (benchmarks/branch_profile.py reads it).
 LOCATE_TIMES: collections.deque = collections.deque(maxlen=1000)
@@ -410,22 +413,27 @@ def _bracketed(raw, i, kind, test_value, n):
     t = a / (a - b) if np.isfinite(a) and np.isfinite(b) and a != b else 0.5
     u = (1 - t) * np.asarray(raw.u[i]) + t * np.asarray(raw.u[i + 1])
     p = (1 - t) * float(raw.p[i]) + t * float(raw.p[i + 1])
-    mult = _critical_multiplier(np.asarray(raw.observed["multipliers"][i + 1]))
+    mu = np.asarray(raw.observed["multipliers"][i + 1])
     if kind in ("period_doubling", "neimark_sacker"):
-        test = _pd_test if kind == "period_doubling" else _ns_test
-        mult = test(np.asarray(raw.observed["multipliers"][i + 1]))[1]
+        mult = (_pd_test if kind == "period_doubling" else _ns_test)(mu)[1]
+    else:
+        mult = _critical_multiplier(mu)
     return CycleSpecialPoint(kind, float(p), u[:n], float(u[n]), i, mult, False,
                              abs(float(raw.p[i + 1]) - float(raw.p[i])),
                              result=RESULTS.not_requested)
 
 
-def _locate_which(locate, events, tau_p, p, k):
+def _changes_sign(a, b) -> bool:
+    return bool(np.isfinite(a) and np.isfinite(b) and a * b < 0)
+
+
+def _locate_which(locate, tau_p, p, k):
     """The brackets `(i, kind)` to locate: every detected one for `locate="all"`, those of
     the kinds in a tuple, or for "lowest_fold" the fold bracket of lowest `p` only."""
     if locate == "all":
         return None
     if locate == "lowest_fold":
-        folds = [i for i in range(k - 1) if tau_p[i] * tau_p[i + 1] < 0]
+        folds = [i for i in range(k - 1) if _changes_sign(tau_p[i], tau_p[i + 1])]
         if not folds:
             return set()
         i = min(folds, key=lambda j: min(p[j], p[j + 1]))
@@ -444,7 +452,7 @@ def _finalize(problem: CycleProblem, alg: PALC, raw: RawBranch, events, locate_n
     tau_p = np.asarray(raw.tests[:k, 0])
     det = np.asarray(raw.tests[:k, 1])
     fold_locator = fold_locator_for("auto" if fold_locator is None else fold_locator, n)
-    wanted = _locate_which(locate, events, tau_p, np.asarray(raw.p[:k]), k)
+    wanted = _locate_which(locate, tau_p, np.asarray(raw.p[:k]), k)
     tests = {
         "fold": lambda j: tau_p[j],
         "branch_point": lambda j: det[j],
@@ -452,17 +460,8 @@ def _finalize(problem: CycleProblem, alg: PALC, raw: RawBranch, events, locate_n
         "neimark_sacker": lambda j: _ns_test(mu[j])[0],
     }
     for i in range(k - 1):
-        found = []
-        if "fold" in events and tau_p[i] * tau_p[i + 1] < 0:
-            found.append("fold")
-        if "branch_point" in events and det[i] * det[i + 1] < 0:
-            found.append("branch_point")
-        for kind, test in (("period_doubling", _pd_test), ("neimark_sacker", _ns_test)):
-            if kind in events:
-                a, _ = test(mu[i])
-                b, _ = test(mu[i + 1])
-                if np.isfinite(a) and np.isfinite(b) and a * b < 0:
-                    found.append(kind)
+        found = [kind for kind in _CYCLE_EVENTS if kind in events
+                 and _changes_sign(tests[kind](i), tests[kind](i + 1))]
         for kind in found:
             if wanted is not None and (i, kind) not in wanted:
                 special.append(_bracketed(raw, i, kind, tests[kind], n))
@@ -673,7 +672,7 @@ def continue_cycles(
     algorithm: PALC | None = None,
     u_scale: float | None = None,
     p_scale: float | None = None,
-    events=("fold", "period_doubling", "neimark_sacker", "branch_point"),
+    events=_CYCLE_EVENTS,
     locate="all",
     fold_locator="auto",
     jacobian_flow="auto",
@@ -742,11 +741,10 @@ def continue_cycles(
     if p_span.shape != (2,) or p_span[0] >= p_span[1]:
         raise ValueError(f"p_span must be (p_min, p_max) with p_min < p_max, got {p_span}")
     check_lens(params, where)
-    kinds = ("fold", "period_doubling", "neimark_sacker", "branch_point")
     if not (isinstance(locate, str) and locate in ("all", "lowest_fold")) and not (
-            isinstance(locate, tuple) and all(k in kinds for k in locate)):
+            isinstance(locate, tuple) and all(k in _CYCLE_EVENTS for k in locate)):
         raise ValueError(f'locate must be "all", "lowest_fold" or a tuple of kinds from '
-                         f"{kinds}, got {locate!r}")
+                         f"{_CYCLE_EVENTS}, got {locate!r}")
     if flow is None:
         # Explicit by default: shooting integrates one period many times, and Tsit5 costs
         # ~100x less per step than Kvaerno5 here; pass `flow=rj.Flow()` for stiff models.
