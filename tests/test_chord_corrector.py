@@ -145,3 +145,46 @@ def test_newton_max_growth_stops_a_diverging_iteration():
     # From a good start the guard changes nothing: quadratic convergence to 0.
     ok = newton(fn, jnp.asarray([0.5]), rtol=1e-12, atol=1e-12, max_steps=10, max_growth=3.0)
     assert bool(ok.converged) and abs(float(ok.value[0])) < 1e-12
+
+
+def test_newton_stall_ratio_stops_an_iteration_without_progress():
+    # A residual whose noise (1e-8) is far above the tolerance (1e-12), with its exact
+    # Jacobian (1) supplied: Newton wanders within 1e-8 of the root and never converges.
+    # The guard stops it at the first iteration k >= 2 in which neither the step nor the
+    # residual fell below half the previous one (predicted here by the same recurrence in
+    # numpy); from a far start on z^2 = 2 it changes nothing.
+    from railjax.continuation._newton import newton
+
+    def noisy(z):
+        return z - 1.0 + 1e-8 * jnp.sin(1e12 * z)
+
+    def value_and_jac(z):
+        return noisy(z), jnp.ones((1, 1))
+
+    z0 = jnp.asarray([1.0 + 3e-3])
+    free = newton(noisy, z0, rtol=1e-12, atol=1e-12, max_steps=12,
+                  value_and_jac=value_and_jac)
+    guarded = newton(noisy, z0, rtol=1e-12, atol=1e-12, max_steps=12,
+                     value_and_jac=value_and_jac, stall_ratio=0.5)
+    assert not bool(free.converged) and int(free.num_steps) == 12 and not bool(free.stopped)
+    z, steps, fs = 1.0 + 3e-3, [], []
+    for _ in range(12):
+        f = z - 1.0 + 1e-8 * np.sin(1e12 * z)
+        steps.append(abs(f))
+        fs.append(abs(f))
+        z = z - f
+    expected = next(k for k in range(2, 12)
+                    if steps[k] > 0.5 * steps[k - 1] and fs[k] > 0.5 * fs[k - 1]) + 1
+    assert expected < 12
+    assert bool(guarded.stopped) and not bool(guarded.converged)
+    assert int(guarded.num_steps) == expected
+
+    def square(z):
+        return z * z - 2.0
+
+    far = jnp.asarray([10.0])
+    a = newton(square, far, rtol=1e-14, atol=1e-14, max_steps=20)
+    b = newton(square, far, rtol=1e-14, atol=1e-14, max_steps=20, stall_ratio=0.5)
+    assert bool(b.converged) and not bool(b.stopped)
+    assert int(a.num_steps) == int(b.num_steps)
+    assert abs(float(b.value[0]) - np.sqrt(2.0)) < 1e-14

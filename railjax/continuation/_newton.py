@@ -25,13 +25,16 @@ from .._custom_types import Array, Bool, Float, Int, Scalar
 
 
 class NewtonSolution(eqx.Module):
-    """`value`, `f` and `jac` (at the last linearisation point), `num_steps`, `converged`."""
+    """`value`, `f` and `jac` (at the last linearisation point), `num_steps`, `converged`,
+    `stopped` (ended early, not converged: a non-finite iterate, or the `max_growth` or
+    `stall_ratio` test)."""
 
     value: Float[Array, " m"]
     f: Float[Array, " k"]
     jac: Float[Array, "k m"]
     num_steps: Int[Array, ""]
     converged: Bool[Array, ""]
+    stopped: Bool[Array, ""]
 
 
 def value_and_jacfwd(fn, z):
@@ -47,7 +50,8 @@ def value_and_jacfwd(fn, z):
 
 def newton(fn, z0: Array, *, rtol: float | Scalar, atol: float | Scalar, max_steps: int,
            f_atol: float | Scalar | None = None, value_and_jac=None, lower=None,
-           upper=None, max_growth: float | None = None) -> NewtonSolution:
+           upper=None, max_growth: float | None = None,
+           stall_ratio: float | None = None) -> NewtonSolution:
     """Solve `fn(z) = 0` from `z0`, `fn(z)` of the shape and dtype of `z`; never raises.
 
     This is railjax's one Newton iteration: the PALC corrector, the location of special
@@ -62,6 +66,16 @@ def newton(fn, z0: Array, *, rtol: float | Scalar, atol: float | Scalar, max_ste
     before): a Newton step more than `max_growth` times longer (2-norm) than the previous
     one; each further iteration of a diverging Newton is a wasted Jacobian, and for a
     shooting residual at absurd parameters a very long integration.
+    `stall_ratio` stops an iteration that makes no progress (`converged = False`,
+    `stopped = True`, `value` at the last iterate): from the third iteration on, one whose
+    Newton step is longer than `stall_ratio` times the previous one *and* whose residual
+    (max-norm) is larger than `stall_ratio` times the previous one. Newton's method
+    contracts quadratically near a regular root; neither the step nor the residual halving
+    after two iterations means a poor start, a root at a singular Jacobian or a residual
+    whose noise is above the tolerance, and the remaining iterations would not converge
+    either (at a rate of 0.5, ten more iterations gain three digits). Either alone is no
+    such sign: far from the root the steps of a converging Newton may grow while the
+    residual falls.
     """
     f_atol = atol if f_atol is None else f_atol
     if value_and_jac is None:
@@ -73,11 +87,11 @@ def newton(fn, z0: Array, *, rtol: float | Scalar, atol: float | Scalar, max_ste
     i32 = jnp.int32
 
     def cond(c):
-        k, _, _, _, converged, failed, _ = c
-        return (k < max_steps) & ~converged & ~failed
+        k, _, _, _, converged, failed, _, stalled = c
+        return (k < max_steps) & ~converged & ~failed & ~stalled
 
     def body(c):
-        k, z, _, _, _, _, prev = c
+        k, z, f_prev, _, _, _, prev, _ = c
         f, jac = value_and_jac(z)
         dz = jnp.linalg.solve(jac, f)
         z_new = z - dz
@@ -90,12 +104,18 @@ def newton(fn, z0: Array, *, rtol: float | Scalar, atol: float | Scalar, max_ste
             finite = finite & ~(size > max_growth * prev)
         small = jnp.max(jnp.abs(dz) / (atol + rtol * jnp.abs(z_new))) < 1.0
         converged = finite & small & (jnp.max(jnp.abs(f)) < f_atol)
-        return (k + 1, jnp.where(finite, z_new, z), f, jac, converged, ~finite, size)
+        stalled = jnp.asarray(False)
+        if stall_ratio is not None:
+            f_max = jnp.max(jnp.abs(f))
+            stalled = (finite & ~converged & (k >= 2) & (size > stall_ratio * prev)
+                       & (f_max > stall_ratio * jnp.max(jnp.abs(f_prev))))
+        return (k + 1, jnp.where(finite, z_new, z), f, jac, converged, ~finite, size, stalled)
 
     init = (jnp.zeros((), i32), z0, f0, jac0, jnp.asarray(False), jnp.asarray(False),
-            jnp.full((), jnp.inf, z0.dtype))
-    k, z, f, jac, converged, _, _ = jax.lax.while_loop(cond, body, init)
-    return NewtonSolution(value=z, f=f, jac=jac, num_steps=k, converged=converged)
+            jnp.full((), jnp.inf, z0.dtype), jnp.asarray(False))
+    k, z, f, jac, converged, failed, _, stalled = jax.lax.while_loop(cond, body, init)
+    return NewtonSolution(value=z, f=f, jac=jac, num_steps=k, converged=converged,
+                          stopped=failed | stalled)
 
 
 # -- the corrector's Jacobian: a fresh one per iteration, or a frozen one (chord) -----------

@@ -86,6 +86,13 @@ class PALC(eqx.Module):
     - `max_growth`: a corrector whose Newton step grows more than this factor from one
       iteration to the next has diverged: the step fails at once (and is shrunk) instead
       of spending its remaining iterations (`None`: no such test).
+    - `stall_ratio`: a corrector that makes no progress has failed too: from its third
+      iteration on, a Newton iteration in which neither the step nor the residual shrinks
+      below `stall_ratio` times the previous one ends the step (`None`: no such test; see
+      `newton`). For a shooting residual each further iteration is
+      a monodromy. A start correction stopped by either test is not continued from its
+      last iterate (`start_tries` applies to one that ran out of iterations while
+      contracting).
     """
 
     corrector: optx.Newton = optx.Newton(rtol=1e-10, atol=1e-10)
@@ -97,6 +104,7 @@ class PALC(eqx.Module):
     start_tries: int = 4
     jacobian_rule: FullNewton | Chord | None = None
     max_growth: float | None = 10.0
+    stall_ratio: float | None = 0.5
 
     def __check_init__(self):
         if self.u_scale <= 0 or self.p_scale <= 0:
@@ -108,6 +116,8 @@ class PALC(eqx.Module):
             )
         if self.max_newton < 1:
             raise ValueError("max_newton must be at least 1")
+        if self.stall_ratio is not None and not self.stall_ratio > 0:
+            raise ValueError(f"stall_ratio must be positive or None, got {self.stall_ratio}")
         rule = self.jacobian_rule
         if rule is not None and not isinstance(rule, (FullNewton, Chord)):
             raise ValueError("PALC's jacobian_rule must be FullNewton(), Chord(...) or None, "
@@ -246,7 +256,8 @@ class PALC(eqx.Module):
 
         sol = newton(corrector_system, z_start, rtol=self.corrector.rtol,
                      atol=self.corrector.atol, max_steps=self.max_newton,
-                     value_and_jac=corrector_value_and_jac, max_growth=self.max_growth)
+                     value_and_jac=corrector_value_and_jac, max_growth=self.max_growth,
+                     stall_ratio=self.stall_ratio)
         z_new = sol.value
         n_iter = sol.num_steps
         n_adapt = n_iter + n_extra
@@ -285,7 +296,7 @@ class PALC(eqx.Module):
         # that iterate has left the span by more than its width (a diverged Newton).
         width = p_max - p_min
         wild = ~((p_new >= p_min - width) & (p_new <= p_max + width))
-        start_failed = first & ~ok & ((num_fail >= self.start_tries) | wild)
+        start_failed = first & ~ok & ((num_fail >= self.start_tries) | wild | sol.stopped)
         result = RESULTS.where(
             above,
             RESULTS.reached_p_max,

@@ -116,7 +116,9 @@ _transversality_jit = kernel(hopf_transversality, name="hopf_transversality")
 
 
 def _hopf_start(f, hopf: SpecialPoint, params, where, p_span, amplitude):
-    """Predicted first cycle `(s0, T0, p_guess, section, direction)` from a Hopf point."""
+    """Predicted first cycle `(s0, T0, p_guess, section, direction, tangent, amplitude)`
+    from a Hopf point; `amplitude` is the nominal one, `s0 = u* + amplitude Re(q)` with
+    `|q| = 1`."""
     if hopf.kind != "hopf":
         raise ValueError(f"continue_cycles needs a Hopf point or a Cycle, got a {hopf.kind!r}")
     u_star = np.asarray(hopf.y, dtype=float)
@@ -160,7 +162,7 @@ def _hopf_start(f, hopf: SpecialPoint, params, where, p_span, amplitude):
     # At the Hopf point the cycle family is vertical in p: its tangent is the amplitude
     # direction in s, with no change in T or p to first order.
     tangent = np.concatenate([2.0 * q.real, np.zeros((2,))])
-    return s0, 2 * np.pi / omega, p_guess, section, int(side), tangent
+    return s0, 2 * np.pi / omega, p_guess, section, int(side), tangent, 2.0 * z
 
 
 # -- locating period doubling / Neimark-Sacker by a secant on the critical multiplier -------
@@ -698,11 +700,13 @@ def continue_cycles(
       in its most oscillating component for a Hopf start).
     - `flow`: the `Flow` (default: the cycle's own, else `Flow(diffrax.Tsit5(), rtol=1e-10,
       atol=1e-12)`; pass an implicit one, `Flow(rtol=1e-10, atol=1e-12)`, for stiff models).
-    - `amplitude`: for a Hopf start, the amplitude (max-norm over the state) of the first
-      predicted cycle. Default: the normal form's amplitude 1 % of `p_span` away from the
-      Hopf point, capped at `0.01 * max(1, |u*|)` (the cap itself where the Hopf point has
-      no Lyapunov coefficient); if that first cycle cannot be corrected, 10 and 100 times
-      smaller ones are tried.
+    - `amplitude`: for a Hopf start, the size of the first predicted cycle: its point on
+      the section is `u* + amplitude Re(q)`, `q` the critical eigenvector of unit 2-norm
+      (so its max-norm distance from `u*` is at most `amplitude`). Default: the normal
+      form's amplitude 1 % of `p_span` away from the Hopf point, capped at
+      `0.01 * max(1, |u*|)` (the cap itself where the Hopf point has no Lyapunov
+      coefficient); if that first cycle cannot be corrected, 10 and 100 times smaller ones
+      are tried.
     - `ds`, `ds_max`, `max_steps`, `direction`, `algorithm`: as in `continue_equilibria`;
       `direction` defaults to away from the Hopf point, else to increasing `p`.
     - `u_scale`, `p_scale`: arclength scaling (defaults: ten times the start cycle's
@@ -764,12 +768,12 @@ def continue_cycles(
             p0 = float(where(params))
             side = 1 if direction is None else direction
             amp0 = float(np.max(np.asarray(start.amplitude)))
-            tangent = None
+            nominal, tangent = amp0, None
             if not (p_span[0] <= p0 <= p_span[1]):
                 raise ValueError(f"the start parameter {p0} lies outside p_span {tuple(p_span)}")
         else:
-            s0, t0, p0, hop_section, side, tangent = _hopf_start(f, start, params, where,
-                                                                  p_span, amplitude)
+            s0, t0, p0, hop_section, side, tangent, nominal = _hopf_start(
+                f, start, params, where, p_span, amplitude)
             sec = hop_section if section is None else section
             side = side if direction is None else direction
             amp0 = float(np.max(np.abs(np.asarray(s0) - np.asarray(start.y)))) or 1.0
@@ -790,14 +794,14 @@ def continue_cycles(
         raw = run_continuation(problem, alg, u0, jnp.asarray(np.float64(p0)), p_span=p_span,
                            max_steps=max_steps, direction=side, callback=callback,
                            progress=progress, tangent=tangent, checkpoint=checkpoint)
-        return raw, problem, alg, sec, u0, p0, amp0
+        return raw, problem, alg, sec, u0, p0, nominal
 
-    raw, problem, algorithm, section, u0, p0, amp0 = attempt(amplitude)
+    raw, problem, algorithm, section, u0, p0, nominal = attempt(amplitude)
     if int(raw.num_points) == 0 and isinstance(start, SpecialPoint) and amplitude is None:
         # The default first cycle may lie where the normal form no longer holds (no
         # Lyapunov coefficient, or an early flange contact): try smaller ones.
         for factor in (0.1, 0.01):
-            raw, problem, algorithm, section, u0, p0, _ = attempt(factor * amp0)
+            raw, problem, algorithm, section, u0, p0, _ = attempt(factor * nominal)
             if int(raw.num_points) > 0:
                 break
     k = int(raw.num_points)
