@@ -102,9 +102,8 @@ def test_chord_matches_newton_on_exact_cycles():
     assert np.sum(jac_chord) < 0.5 * np.sum(jac_newton)
 
 
-def test_fallback_to_newton_converges():
-    """A plain chord with a small budget on long steps: the fallback still gives exact folds."""
-    rule = Chord(broyden=False, max_iterations=4, max_contraction=0.3)
+def _fold_field_branch(refresh):
+    rule = Chord(broyden=False, max_iterations=4, max_contraction=0.3, refresh=refresh)
     alg = rj.PALC(stepsize=rj.NewtonCountStepSize(ds=0.2, ds_max=0.5), jacobian_rule=rule)
     states = []
 
@@ -114,17 +113,41 @@ def test_fallback_to_newton_converges():
 
     br = rj.continue_equilibria(fold_field, jnp.array([-2.0]), {"mu": jnp.array(-1.0)},
                                 mu_lens, p_span=(-1.0, 1.0), algorithm=alg, callback=keep)
+    return br, states
+
+
+def _check_fold_field(br):
     assert br.result == rj.RESULTS.reached_p_max
     res = br.p + br.y[:, 0] - br.y[:, 0] ** 3 / 3
     assert np.max(np.abs(res)) < 1e-9
     folds = br.fold_points()
     assert len(folds) == 2 and all(f.converged for f in folds)
     assert abs(folds[0].p - 2 / 3) < 1e-10 and abs(folds[1].p + 2 / 3) < 1e-10
+
+
+def test_fallback_to_newton_converges():
+    """A plain chord with a small budget on long steps: the fallback still gives exact folds."""
+    br, states = _fold_field_branch(refresh=False)
+    _check_fold_field(br)
     n_newton, n_res = np.array(states[1:]).T
     # Steps fell back to Newton's method (more than the one closing Jacobian), both when
     # the chord ran out of its 4 iterations and when it contracted too slowly.
     assert np.any((n_res == 4) & (n_newton >= 2))
     assert np.any((n_res < 4) & (n_newton >= 2))
+
+
+def test_refreshed_chord_saves_jacobians():
+    """The same stalling chord restarted once with a fresh Jacobian (`refresh`, the default):
+    the same exact folds, and fewer Jacobians than falling back to Newton's method."""
+    br, states = _fold_field_branch(refresh=True)
+    _check_fold_field(br)
+    old, old_states = _fold_field_branch(refresh=False)
+    n_newton, n_res = np.array(states[1:]).T
+    # A refreshed step: the refresh and the closing Jacobian, residuals of both chords.
+    assert np.any((n_newton == 2) & (n_res > 4))
+    jac_new = sum(n for n, _ in states[1:]) / (len(states) - 1)
+    jac_old = sum(n for n, _ in old_states[1:]) / (len(old_states) - 1)
+    assert jac_new < jac_old
 
 
 def test_newton_max_growth_stops_a_diverging_iteration():

@@ -141,10 +141,15 @@ class Chord(eqx.Module):
     Jacobian at the new point (the one that the tangent, the observables and the test
     functions need) and takes the step with it, so the point satisfies the corrector's
     tolerance with a Jacobian from at most one converged step away, as with `FullNewton`.
-    A chord iteration that stalls (contraction rate `|dz_k| / |dz_{k-1}| > max_contraction`
-    in the weighted arclength norm, a non-finite iterate, or `max_iterations` without
-    convergence) falls back to Newton's method within the same step: from the chord's last
-    iterate while it was contracting, from the predictor if it diverged. The start
+    A chord iteration that stalls (a contraction rate `|dz_k| / |dz_{k-1}| > max_contraction`
+    in the weighted arclength norm, unless the residual fell tenfold in that iteration; a
+    non-finite iterate; or `max_iterations` without convergence) is restarted once with a
+    fresh Jacobian (`refresh=True`, the default): the bordered Jacobian at the chord's last
+    iterate while it was contracting (at the predictor if it diverged), frozen for a second
+    chord iteration of the same budget.
+    Only if that one stalls too does the step fall back to Newton's method, from the second
+    chord's last iterate. A refreshed step costs two Jacobians (the refresh and the closing
+    one) where Newton's method from the stalled chord takes two to four. The start
     correction (no previous Jacobian) is Newton's method.
 
     Worth it where a Jacobian costs many residuals: for a shooting residual a Jacobian is a
@@ -156,8 +161,10 @@ class Chord(eqx.Module):
     Newton iterations: at the same step length a chord takes about twice as many iterations
     as Newton's method, so with the default `target` of 5 a chord of 9-10 iterations keeps
     the step, a faster one grows it, and a fallback (at least 6) shrinks it. The count that
-    `num_newton` reports is the Jacobian evaluations (1 per point without a fallback);
-    `ContinuationState.num_residual` counts the primal residuals of the chord.
+    `num_newton` reports is the Jacobian evaluations (1 per point without a fallback, 2
+    after a refresh); `ContinuationState.num_residual` counts the primal residuals of the
+    chord iterations. A refreshed step counts as a fallback plus its Newton iterations
+    (the refresh included): it shrinks the step as a fallback does.
 
     By default the frozen matrix is improved by Broyden's rank-one secant updates after every
     iteration (`broyden=True`; still one primal residual per iteration, no derivative): the
@@ -169,15 +176,19 @@ class Chord(eqx.Module):
     **Arguments:**
 
     - `max_iterations`: chord iterations (primal residuals) before falling back to Newton.
-    - `max_contraction`: the largest contraction rate accepted; a slower chord iteration is
-      abandoned for Newton's method (a rate of 1 or more always is).
+    - `max_contraction`: the largest contraction rate of the step accepted; a slower chord
+      iteration is abandoned (refreshed, or for Newton's method), as is one whose step
+      grows, unless its residual fell tenfold.
     - `broyden`: update the frozen inverse by Broyden's rule ("good" Broyden, Sherman-Morrison
       form, `O(m^2)` per iteration); `False` is the plain chord iteration.
+    - `refresh`: restart a stalled chord once with a fresh Jacobian before falling back to
+      Newton's method (`False`: fall back at once).
     """
 
     max_iterations: int = 10
     max_contraction: float = 0.9
     broyden: bool = True
+    refresh: bool = True
 
     def __check_init__(self):
         if self.max_iterations < 1:
@@ -196,6 +207,10 @@ class ChordSolution(eqx.Module):
     diverged: Bool[Array, ""]
 
 
+# A chord iteration whose residual falls by this factor is not stopped for its step's rate.
+_RESIDUAL_DROP = 0.1
+
+
 def chord(fn, z0: Array, lu, *, rtol: float | Scalar, atol: float | Scalar, max_steps: int,
           max_contraction: float, weights: Array, f_atol: float | Scalar | None = None,
           skip: Bool[Array, ""] | bool = False, broyden: bool = False) -> ChordSolution:
@@ -209,15 +224,17 @@ def chord(fn, z0: Array, lu, *, rtol: float | Scalar, atol: float | Scalar, max_
     - `lu`: `jax.scipy.linalg.lu_factor(J0)` of the frozen Jacobian.
     - `rtol`, `atol`, `f_atol`: the Cauchy termination test of `newton`.
     - `max_steps`: iterations allowed.
-    - `max_contraction`: stop (not converged) when `|dz_k|_W / |dz_{k-1}|_W` exceeds it.
+    - `max_contraction`: stop (not converged) when the step's rate `|dz_k|_W / |dz_{k-1}|_W`
+      exceeds it, unless the residual fell tenfold (`max |F_k| < 0.1 max |F_{k-1}|`).
     - `weights`: the weights `W` of the norm `|dz|_W = sqrt(sum(W dz^2))` of that rate.
     - `skip`: no iteration at all (a traced flag: the result is `z0`, not converged).
     - `broyden`: update the inverse of `J0` by Broyden's rank-one secant rule after every
       iteration ("good" Broyden, Sherman-Morrison form, `O(m^2)` an iteration): still one
       primal residual an iteration, but superlinear instead of linear convergence.
 
-    **Returns:** a `ChordSolution`. `diverged` (a rate of at least 1 or a non-finite
-    iterate) resets `value` to `z0`; otherwise `value` is the last iterate.
+    **Returns:** a `ChordSolution`. `diverged` (a step's rate of at least 1 without a
+    tenfold fall of the residual, or a non-finite iterate) resets `value` to `z0`;
+    otherwise `value` is the last iterate.
     """
     f_atol = atol if f_atol is None else f_atol
     z0 = jnp.asarray(z0)
@@ -252,10 +269,17 @@ def chord(fn, z0: Array, lu, *, rtol: float | Scalar, atol: float | Scalar, max_
         finite = jnp.all(jnp.isfinite(z_new)) & jnp.all(jnp.isfinite(f))
         size = jnp.sqrt(jnp.sum(weights * dz * dz))
         theta = size / prev  # prev = inf at the first iteration
+        # The residual's rate (0 at the first iteration, where f_old is a placeholder).
+        f_max = jnp.max(jnp.abs(f))
+        rho = jnp.where(k > 0, f_max / jnp.max(jnp.abs(f_old)), 0.0)
         small = jnp.max(jnp.abs(dz) / (atol + rtol * jnp.abs(z_new))) < 1.0
-        converged = finite & small & (jnp.max(jnp.abs(f)) < f_atol)
-        diverged = ~finite | (~converged & ~(theta < 1.0))
-        stalled = diverged | (~converged & (theta > max_contraction))
+        converged = finite & small & (f_max < f_atol)
+        # A step that grows while the residual falls tenfold is no sign of divergence
+        # (Broyden's update mending a poor frozen Jacobian): the iteration diverges or
+        # stalls on the step's rate only where the residual did not fall that much.
+        fell = rho < _RESIDUAL_DROP
+        diverged = ~finite | (~converged & ~(theta < 1.0) & ~fell)
+        stalled = diverged | (~converged & (theta > max_contraction) & ~fell)
         return (k + 1, jnp.where(finite, z_new, z), size, converged, stalled, diverged, h, f,
                 -dz)
 

@@ -226,34 +226,50 @@ class PALC(eqx.Module):
             arc = jnp.dot(wtau, zz - z_pred)
             return jnp.concatenate([problem.residual(zz[:m], zz[m]), arc[None]])
 
-        rule = self.rule_for(problem)
-        if isinstance(rule, Chord):
-            # The bordered Jacobian at the previous point, frozen for this step (the start
-            # has none: there the chord is skipped and Newton corrects from the predictor).
-            a0 = jnp.concatenate([state.jac, wtau[None, :]], axis=0)
-            a0 = jnp.where(first, jnp.eye(m + 1, dtype=dtype), a0)
-            ch = chord(corrector_system, z_pred, jax.scipy.linalg.lu_factor(a0),
-                       rtol=self.corrector.rtol, atol=self.corrector.atol,
-                       max_steps=rule.max_iterations, max_contraction=rule.max_contraction,
-                       weights=w, skip=first, broyden=rule.broyden)
-            z_start, n_residual = ch.value, ch.num_steps
-            # The step-length rule counts Newton iterations: a converged chord of k
-            # iterations counts as ceil(k / 2) (its closing Newton iteration, which only
-            # evaluates the new Jacobian, not at all), a fallback as the whole chord budget
-            # plus its Newton iterations.
-            n_extra = jnp.where(ch.converged, (ch.num_steps + 1) // 2 - 1,
-                                (rule.max_iterations + 1) // 2)
-            n_extra = jnp.where(first, 0, n_extra)
-        else:
-            z_start, n_residual, n_extra = z_pred, jnp.zeros((), jnp.int32), 0
-        # Newton from the chord's result: one iteration (one Jacobian at the new point) when
-        # the chord converged, the fallback when it stalled, the whole correction otherwise.
         def corrector_value_and_jac(zz):
             g, jac_g = problem.residual_and_jacobian(zz[:m], zz[m])
             arc = jnp.dot(wtau, zz - z_pred)
             return (jnp.concatenate([g, arc[None]]),
                     jnp.concatenate([jac_g, wtau[None, :]], axis=0))
 
+        rule = self.rule_for(problem)
+        n_refresh = jnp.zeros((), jnp.int32)
+        if isinstance(rule, Chord):
+            chord_kw = dict(rtol=self.corrector.rtol, atol=self.corrector.atol,
+                            max_steps=rule.max_iterations,
+                            max_contraction=rule.max_contraction, weights=w,
+                            broyden=rule.broyden)
+            # The bordered Jacobian at the previous point, frozen for this step (the start
+            # has none: there the chord is skipped and Newton corrects from the predictor).
+            a0 = jnp.concatenate([state.jac, wtau[None, :]], axis=0)
+            a0 = jnp.where(first, jnp.eye(m + 1, dtype=dtype), a0)
+            ch = chord(corrector_system, z_pred, jax.scipy.linalg.lu_factor(a0), skip=first,
+                       **chord_kw)
+            z_start, n_residual = ch.value, ch.num_steps
+            if rule.refresh:
+                # A stalled chord restarts once from its last iterate with the Jacobian
+                # there (one more Jacobian, evaluated only on this path).
+                need = ~first & ~ch.converged
+                eye = jnp.eye(m + 1, dtype=dtype)
+                a1 = jax.lax.cond(need, lambda zz: corrector_value_and_jac(zz)[1],
+                                  lambda zz: eye, z_start)
+                a1 = jnp.where(jnp.all(jnp.isfinite(a1)), a1, eye)
+                ch2 = chord(corrector_system, z_start, jax.scipy.linalg.lu_factor(a1),
+                            skip=~need, **chord_kw)
+                z_start = jnp.where(need, ch2.value, z_start)
+                n_residual = n_residual + ch2.num_steps
+                n_refresh = need.astype(jnp.int32)
+            # The step-length rule counts Newton iterations: a converged chord of k
+            # iterations counts as ceil(k / 2) (its closing Newton iteration, which only
+            # evaluates the new Jacobian, not at all), a fallback or a refreshed chord as
+            # the whole chord budget plus its Newton iterations (the refresh included).
+            n_extra = jnp.where(ch.converged, (ch.num_steps + 1) // 2 - 1,
+                                (rule.max_iterations + 1) // 2 + n_refresh)
+            n_extra = jnp.where(first, 0, n_extra)
+        else:
+            z_start, n_residual, n_extra = z_pred, jnp.zeros((), jnp.int32), 0
+        # Newton from the chord's result: one iteration (one Jacobian at the new point) when
+        # a chord converged, the fallback when both stalled, the whole correction otherwise.
         sol = newton(corrector_system, z_start, rtol=self.corrector.rtol,
                      atol=self.corrector.atol, max_steps=self.max_newton,
                      value_and_jac=corrector_value_and_jac, max_growth=self.max_growth,
@@ -327,7 +343,8 @@ class PALC(eqx.Module):
             jac=pick(jac, state.jac),
             observed=pick(observed, state.observed),
             tests=pick(tests, state.tests),
-            num_newton=jnp.where(first, state.num_newton + n_iter, n_iter).astype(jnp.int32),
+            num_newton=jnp.where(first, state.num_newton + n_iter,
+                                 n_iter + n_refresh).astype(jnp.int32),
             num_residual=jnp.asarray(n_residual, jnp.int32),
             accepted=ok,
             num_fail=num_fail,
