@@ -182,7 +182,9 @@ class Chord(eqx.Module):
     - `broyden`: update the frozen inverse by Broyden's rule ("good" Broyden, Sherman-Morrison
       form, `O(m^2)` per iteration); `False` is the plain chord iteration.
     - `refresh`: restart a stalled chord once with a fresh Jacobian before falling back to
-      Newton's method (`False`: fall back at once).
+      Newton's method (`False`: fall back at once). Under `jax.vmap` (a batch of branches
+      by `run_continuation_scan`) the refresh is a `lax.cond` on a batched flag, which
+      evaluates that Jacobian in every step: pass `refresh=False` there.
     """
 
     max_iterations: int = 10
