@@ -97,7 +97,7 @@ def critical_speeds(
     state=None,
     amplitude: float | None = None,
     max_steps_equilibria: int = 200,
-    max_steps_cycles: int = 150,
+    max_steps_cycles: int = 250,
     fold_locator="auto",
     jacobian_flow="auto",
     locate="lowest_fold",
@@ -124,7 +124,9 @@ def critical_speeds(
     - `state`: the state (name or index) whose amplitude is reported (default: the first
       lateral displacement, `y_ws1`).
     - `amplitude`: amplitude of the first cycle off the Hopf point (see `continue_cycles`).
-    - `max_steps_equilibria`, `max_steps_cycles`: step budgets.
+    - `max_steps_equilibria`, `max_steps_cycles`: step budgets (250 cycle steps: the
+      coach's whole hunting branch over 20-160 m/s takes 207, most of the last 100 in
+      a narrow wiggle of folds near flange contact at 153-158 m/s).
     - `fold_locator`: how the folds of the hunting branch are located (see
       `continue_cycles`): "auto" takes the secant on the branch's tangent for models of more
       than 20 states (the coach: first derivatives only, a few corrector steps of the run's
