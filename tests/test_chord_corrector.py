@@ -137,7 +137,7 @@ def test_fallback_to_newton_converges():
 
 
 def test_refreshed_chord_saves_jacobians():
-    """The same stalling chord restarted once with a fresh Jacobian (`refresh`, the default):
+    """The same stalling chord restarted once with a fresh Jacobian (`refresh=True`):
     the same exact folds, and fewer Jacobians than falling back to Newton's method."""
     br, states = _fold_field_branch(refresh=True)
     _check_fold_field(br)

@@ -143,14 +143,18 @@ class Chord(eqx.Module):
     tolerance with a Jacobian from at most one converged step away, as with `FullNewton`.
     A chord iteration that stalls (a contraction rate `|dz_k| / |dz_{k-1}| > max_contraction`
     in the weighted arclength norm, unless the residual fell tenfold in that iteration; a
-    non-finite iterate; or `max_iterations` without convergence) is restarted once with a
-    fresh Jacobian (`refresh=True`, the default): the bordered Jacobian at the chord's last
-    iterate while it was contracting (at the predictor if it diverged), frozen for a second
-    chord iteration of the same budget.
+    non-finite iterate; or `max_iterations` without convergence) falls back to Newton's
+    method within the same step, from the chord's last iterate while it was contracting,
+    from the predictor if it diverged. With `refresh=True` it is first restarted once with
+    a fresh Jacobian: the bordered Jacobian at that iterate, frozen for a second chord
+    iteration of the same budget.
     Only if that one stalls too does the step fall back to Newton's method, from the second
     chord's last iterate. A refreshed step costs two Jacobians (the refresh and the closing
-    one) where Newton's method from the stalled chord takes two to four. The start
-    correction (no previous Jacobian) is Newton's method.
+    one) where Newton's method from the stalled chord takes two to four; but the step
+    program compiles a second monodromy (~25 s more on the 12-state bogie), and on a
+    22-state exact problem the refreshed steps near its fold shrank to 0.004 and the fold
+    was not reached in 30 steps (tests/test_fold_secant.py), hence not the default yet. The
+    start correction (no previous Jacobian) is Newton's method.
 
     Worth it where a Jacobian costs many residuals: for a shooting residual a Jacobian is a
     monodromy (an ODE solve carrying `m` tangents), a residual one primal flow.
@@ -182,7 +186,7 @@ class Chord(eqx.Module):
     - `broyden`: update the frozen inverse by Broyden's rule ("good" Broyden, Sherman-Morrison
       form, `O(m^2)` per iteration); `False` is the plain chord iteration.
     - `refresh`: restart a stalled chord once with a fresh Jacobian before falling back to
-      Newton's method (`False`: fall back at once). Under `jax.vmap` (a batch of branches
+      Newton's method (default `False`: fall back at once). Under `jax.vmap` (a batch of branches
       by `run_continuation_scan`) the refresh is a `lax.cond` on a batched flag, which
       evaluates that Jacobian in every step: pass `refresh=False` there.
     """
@@ -190,7 +194,7 @@ class Chord(eqx.Module):
     max_iterations: int = 10
     max_contraction: float = 0.9
     broyden: bool = True
-    refresh: bool = True
+    refresh: bool = False
 
     def __check_init__(self):
         if self.max_iterations < 1:
