@@ -45,6 +45,9 @@ def main():
                     help="a kernel-store folder (default: a fresh temporary one)")
     ap.add_argument("--jacobian-flow", choices=["auto", "same"], default="auto",
                     help="critical_speeds' jacobian_flow: its default, or the shooting flow")
+    ap.add_argument("--jacobian-sparsity", choices=["auto", "none"], default="auto",
+                    help="critical_speeds' jacobian_sparsity: coloured variational equations "
+                         "(auto) or jax.jacfwd through the solve (none)")
     ap.add_argument("--jacobian-loosen", type=float, default=None,
                     help="experiment: Jacobian flow = the shooting flow with rtol and atol "
                          "times this factor (overrides --jacobian-flow)")
@@ -87,7 +90,8 @@ def main():
         jacobian_flow = dataclasses.replace(flow, rtol=flow.rtol * args.jacobian_loosen,
                                             atol=flow.atol * args.jacobian_loosen)
     res = rj.critical_speeds(model, v_range=tuple(args.v_range), max_steps_cycles=args.max_steps,
-                             callback=callback, jacobian_flow=jacobian_flow)
+                             callback=callback, jacobian_flow=jacobian_flow,
+                             jacobian_sparsity=None if args.jacobian_sparsity == "none" else "auto")
     total = time.perf_counter() - t_start
     diag = res.diagnostics
     t_eq = diag["equilibria"]["wall_s"]
@@ -99,6 +103,8 @@ def main():
     summary = {
         "model": args.model, "n_states": model.n_states, "v_range": list(args.v_range),
         "jacobian_flow": args.jacobian_flow, "jacobian_loosen": args.jacobian_loosen,
+        "jacobian_sparsity": args.jacobian_sparsity,
+        "jacobian_sparsity_used": diag["cycles"].get("jacobian_sparsity"),
         "cycle_ds_max": args.cycle_ds_max,
         "result": str(res.result),
         "cycle_result": diag["cycles"]["result"], "p_last": steps[-1]["p"] if steps else None,

@@ -3,7 +3,10 @@
 The seed (section "Direct computation of limit cycle solutions") claims that integrating the
 variational equations (5) with the nominal system gives the shooting Jacobian with error
 O(TOL), where column-wise finite differences give O(sqrt(TOL)). Here `jax.jacfwd` through the
-diffrax solve (ForwardMode adjoint) plays the role of the variational equations.
+diffrax solve (ForwardMode adjoint) plays the role of the variational equations, and for the
+explicit solver the variational equations themselves are integrated too
+(`rj.periodic.variational_flow`, with the field's Jacobian from coloured linearisations: the
+path `continue_cycles` takes above 20 states), column "variational".
 
 Problem: the stable cycle of r' = r (mu + 2 r^2 - r^4), theta' = 1 + 0.1 r^2 at mu = -0.5, in
 Cartesian form. At s = (0, -r) (x = 0 crossed upwards) the exact monodromy is
@@ -72,12 +75,19 @@ def errors(solver_name, solver, tol, s, period, m_exact, params):
         h = np.sqrt(tol) * (1.0 + abs(float(s[j])))
         m_fd[:, j] = (np.asarray(phi(s.at[j].add(h))) - base) / h
     scale = np.max(np.abs(m_exact))
-    return {
+    row = {
         "solver": solver_name,
         "tol": tol,
         "jacfwd": float(np.max(np.abs(m_ad - m_exact)) / scale),
         "finite_diff": float(np.max(np.abs(m_fd - m_exact)) / scale),
+        "variational": None,
     }
+    if isinstance(solver, dfx.AbstractERK):  # the variational path needs an explicit method
+        sp = rj.periodic.JacobianSparsity(np.ones((2, 2), dtype=bool))
+        _, m_var, _ = jax.jit(lambda y: rj.periodic.variational_flow(
+            flow, field, y, params, lambda q: q["mu"], period, sp))(s)
+        row["variational"] = float(np.max(np.abs(np.asarray(m_var) - m_exact)) / scale)
+    return row
 
 
 def main():
@@ -91,8 +101,9 @@ def main():
         for tol in TOLS:
             row = errors(name, solver, tol, s, period, m_exact, params)
             rows.append(row)
+            var = "" if row["variational"] is None else f"  variational {row['variational']:9.2e}"
             print(f"{name:22s} TOL={tol:7.0e}  jacfwd {row['jacfwd']:9.2e}  "
-                  f"finite differences {row['finite_diff']:9.2e}")
+                  f"finite differences {row['finite_diff']:9.2e}{var}")
     print(f"total {time.perf_counter() - t0:.1f} s")
 
     RESULTS.mkdir(exist_ok=True)
@@ -113,6 +124,9 @@ def main():
                   label=f"jacfwd through solve ({name})")
         ax.loglog([r["tol"] for r in sub], [r["finite_diff"] for r in sub], marker + "--",
                   label=f"forward differences ({name})")
+        if sub[0]["variational"] is not None:
+            ax.loglog([r["tol"] for r in sub], [r["variational"] for r in sub], marker + ":",
+                      label=f"variational equations ({name})")
     ax.loglog(tol, tol, "k:", lw=1, label="O(TOL)")
     ax.loglog(tol, np.sqrt(tol), "k-.", lw=1, label="O(sqrt TOL)")
     ax.set_xlabel("integration tolerance TOL (rtol = atol)")

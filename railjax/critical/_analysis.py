@@ -100,6 +100,7 @@ def critical_speeds(
     max_steps_cycles: int = 250,
     fold_locator="auto",
     jacobian_flow="auto",
+    jacobian_sparsity="auto",
     locate="lowest_fold",
     progress: bool = False,
     lyapunov: bool = False,
@@ -141,6 +142,10 @@ def critical_speeds(
       than 20 states (the branch points keep `flow`'s accuracy; the Floquet multipliers
       carry the looser flow's error: on the coach 2e-5 relative in the leading one,
       against 2e-6 with `flow`).
+    - `jacobian_sparsity`: how those Jacobians are computed (see `continue_cycles`):
+      "auto" uses the variational equations with the model's coloured field Jacobian
+      above 20 states (the coach: 22 linearisations per stage instead of 68), `None`
+      `jax.jacfwd` through the solve.
     - `progress`: progress bars.
     - `lyapunov`: also compute the first Lyapunov coefficient (third derivatives of the
       model: minutes of compilation for tabulated contact or the coach, and not meaningful
@@ -195,6 +200,7 @@ def critical_speeds(
     cb = continue_cycles(f, h, params, where, p_span=(v_lo, v_hi), flow=flow,
                          amplitude=amplitude, max_steps=max_steps_cycles,
                          fold_locator=fold_locator, jacobian_flow=jacobian_flow,
+                         jacobian_sparsity=jacobian_sparsity,
                          locate=locate, progress=progress, callback=callback)
     t_cyc = time.perf_counter() - t0
     diagnostics["cycles"] = {"points": int(cb.num_points), "steps": int(cb.num_steps),
@@ -203,7 +209,8 @@ def critical_speeds(
                              "special_points": [(s.kind, s.p, s.converged)
                                                 for s in cb.special_points],
                              "fold_locator": type(fold_locator_for(
-                                 fold_locator, int(np.shape(h.y)[0]))).__name__}
+                                 fold_locator, int(np.shape(h.y)[0]))).__name__,
+                             "jacobian_sparsity": repr(cb.jacobian_sparsity)}
     p_cyc = np.asarray(cb.p)
     hopf_type = "subcritical" if p_cyc[min(2, len(p_cyc) - 1)] < h.p else "supercritical"
     folds = [s for s in cb.fold_points() if s.converged]

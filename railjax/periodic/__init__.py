@@ -15,6 +15,9 @@ from ._section import Crossing as Crossing
 from ._section import PoincareSection as PoincareSection
 from ._section import first_return as first_return
 from ._section import next_crossing as next_crossing
+from ._sensitivity import JacobianSparsity as JacobianSparsity
+from ._sensitivity import detect_sparsity as detect_sparsity
+from ._sensitivity import variational_flow as variational_flow
 from ._shooting import CycleProblem as CycleProblem
 from ._shooting import monodromy_from_jacobian as monodromy_from_jacobian
 from ._shooting import orbit_amplitude as orbit_amplitude

@@ -50,6 +50,7 @@ from ..continuation._stepsize import NewtonCountStepSize
 from ._cycle import Cycle
 from ._flow import Flow
 from ._section import PoincareSection
+from ._sensitivity import JacobianSparsity, sparsity_for
 from ._shooting import CycleProblem, monodromy_from_jacobian
 
 
@@ -87,7 +88,9 @@ class CycleBranch(eqx.Module):
     (`max_t |y_i(t)|` over the orbit), `multipliers` `(k, n)` complex (sorted by decreasing
     modulus, the trivial one included), `stable` `(k,)`, `n_unstable` `(k,)` (nontrivial
     multipliers outside the unit circle), `special_points` (a tuple of `CycleSpecialPoint`),
-    `result`, and the objects it was computed with (`section`, `flow`).
+    `result`, and the objects it was computed with (`section`, `flow`, and
+    `jacobian_sparsity`: the `JacobianSparsity` of the corrector's Jacobians, `None` where
+    they came from `jax.jacfwd` through the solve).
     """
 
     p: Array
@@ -104,6 +107,7 @@ class CycleBranch(eqx.Module):
     special_points: tuple
     section: PoincareSection
     flow: Flow
+    jacobian_sparsity: JacobianSparsity | None = eqx.field(default=None, static=True)
 
     def fold_points(self):
         return [s for s in self.special_points if s.kind == "fold"]
@@ -315,6 +319,19 @@ def jacobian_flow_for(jacobian_flow, flow: Flow, n: int) -> Flow | None:
         raise ValueError(f"jacobian_flow must be \"auto\", None or a Flow, got "
                          f"{type(jacobian_flow).__name__}")
     return jacobian_flow
+
+
+def _sample_states(base, per_scale: int = 4, scales=(1e-4, 1e-3, 1e-2)) -> np.ndarray:
+    """States around `base` (a list of states) at which to detect a Jacobian's sparsity:
+    each base state and `per_scale` random perturbations of it at each relative scale."""
+    rng = np.random.default_rng(0)
+    out = []
+    for b in base:
+        out.append(b)
+        size = 1.0 + np.max(np.abs(b))
+        for sc in scales:
+            out.extend(b + sc * size * rng.standard_normal((per_scale, b.shape[0])))
+    return np.stack(out)
 
 
 def _weights(alg: PALC, m: int):
@@ -678,6 +695,7 @@ def continue_cycles(
     locate="all",
     fold_locator="auto",
     jacobian_flow="auto",
+    jacobian_sparsity="auto",
     callback=None,
     progress: bool = False,
     checkpoint=None,
@@ -729,6 +747,13 @@ def continue_cycles(
       looser, which takes about 2.5x fewer steps with Tsit5; else `flow` itself), `None`
       (`flow`) or a `Flow`. The points of the branch satisfy the residual at `flow`'s
       accuracy either way; the multipliers are as accurate as this flow.
+    - `jacobian_sparsity`: how the corrector's Jacobians are computed, see `CycleProblem`:
+      "auto" (default: for more than 20 states with an explicit Runge-Kutta flow, the
+      sparsity of `df/dy` is detected from Jacobians at states around the start,
+      `detect_sparsity`, and the variational equations with coloured Jacobians are used
+      when their `num_colors + 1` linearisations per stage are fewer than half the dense
+      path's `n + 2`; else `jax.jacfwd` through the solve), `None` (always `jacfwd`) or a
+      `JacobianSparsity`.
     - `callback`, `progress`, `checkpoint`: as in `continue_equilibria` (a checkpointed run
       resumes where it stopped).
     - `throw`: raise `RuntimeError` if the run ended abnormally (minimum step, NaN) instead
@@ -760,6 +785,19 @@ def continue_cycles(
     n_states = int(np.shape(start.y0 if isinstance(start, Cycle) else start.y)[0])
     fold_locator = fold_locator_for(fold_locator, n_states)
     jacobian_flow = jacobian_flow_for(jacobian_flow, flow, n_states)
+    sparsity_cache = []
+
+    def sparsity(s0, p0):
+        if not sparsity_cache:
+            base = [np.asarray(s0, dtype=float)]
+            if isinstance(start, SpecialPoint):
+                y_eq = np.asarray(start.y, dtype=float)
+                base += [y_eq, 2 * base[0] - y_eq, 2 * y_eq - base[0]]
+            par = eqx.tree_at(where, params, jnp.asarray(np.float64(p0)))
+            jflow = flow if jacobian_flow is None else jacobian_flow
+            sparsity_cache.append(sparsity_for(jacobian_sparsity, jflow, f, par,
+                                               _sample_states(base), n_states))
+        return sparsity_cache[0]
 
     def attempt(amplitude):
         if isinstance(start, Cycle):
@@ -782,7 +820,8 @@ def continue_cycles(
                                          np.asarray(t0, dtype=float).reshape(1)]))
         par = eqx.tree_at(where, params, jnp.asarray(np.float64(p0)))
         problem = CycleProblem(f, par, StableLens(where), sec, flow,
-                               jacobian_flow=jacobian_flow)
+                               jacobian_flow=jacobian_flow,
+                               jacobian_sparsity=sparsity(s0, p0))
         alg = user_algorithm
         if alg is None:
             alg = PALC(
@@ -834,5 +873,6 @@ def continue_cycles(
         special_points=special,
         section=section,
         flow=flow,
+        jacobian_sparsity=problem.jacobian_sparsity,
     )
 

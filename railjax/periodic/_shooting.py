@@ -11,6 +11,7 @@ from ..continuation._problem import AbstractContinuationProblem, set_param
 from ..stability._floquet import floquet_multipliers
 from ._flow import Flow
 from ._section import PoincareSection
+from ._sensitivity import JacobianSparsity, variational_flow
 
 
 def shooting_residual(
@@ -101,6 +102,13 @@ class CycleProblem(AbstractContinuationProblem):
       accuracy: the corrector then converges to the same points, the folds (extrema of `p`
       along the branch) move by the square of the tangent's error only, and the Floquet
       multipliers carry the looser flow's error (about its `rtol` relative).
+    - `jacobian_sparsity`: `None` (default: the Jacobians by `jax.jacfwd` through the
+      solve, `n + 2` tangents) or a `JacobianSparsity` of `df/dy`: the Jacobians then come
+      from the variational equations with the field's Jacobian from its coloured
+      linearisations (`variational_flow`; `num_colors + 1` of them per stage instead of
+      `n + 2`). Needs an explicit Runge-Kutta solver in the Jacobians' flow. Both give
+      the derivative of the discrete flow map to O(TOL); they differ by the step sizes'
+      sensitivity, which `jacfwd` includes and the variational equations freeze.
 
     `observe(u, p, jac_u)` returns `{"multipliers", "period", "amplitude"}`: the Floquet
     multipliers come from the monodromy block of `jac_u` (no extra integration); the amplitude
@@ -118,6 +126,7 @@ class CycleProblem(AbstractContinuationProblem):
     flow: Flow = eqx.field(default_factory=Flow)
     amplitude_points: int = eqx.field(default=64, static=True)
     jacobian_flow: Flow | None = None
+    jacobian_sparsity: JacobianSparsity | None = eqx.field(default=None, static=True)
 
     def params_at(self, p) -> Params:
         return set_param(self.params, self.where, p)
@@ -126,6 +135,8 @@ class CycleProblem(AbstractContinuationProblem):
         return shooting_residual(self.flow, self.vector_field, self.section, u, self.params_at(p))
 
     def residual_and_jacobian(self, u, p):
+        if self.jacobian_sparsity is not None:
+            return self._variational_residual_and_jacobian(u, p)
         if self.jacobian_flow is None:
             return super().residual_and_jacobian(u, p)
         m = u.shape[0]
@@ -136,6 +147,25 @@ class CycleProblem(AbstractContinuationProblem):
 
         jac = jax.jacfwd(loose)(jnp.concatenate([u, p[None]]))
         return self.residual(u, p), jac
+
+    def _variational_residual_and_jacobian(self, u, p):
+        s, period = u[:-1], u[-1]
+        n = s.shape[0]
+        par = self.params_at(p)
+        flow = self.flow if self.jacobian_flow is None else self.jacobian_flow
+        y_t, phi, dy_dp = variational_flow(flow, self.vector_field, s, par, self.where, period,
+                                           self.jacobian_sparsity)
+        dy_dt = self.vector_field(period, y_t, par)
+        dsec = jax.grad(self.section)(s)
+        top = jnp.concatenate([phi - jnp.eye(n, dtype=phi.dtype), dy_dt[:, None],
+                               dy_dp[:, None]], axis=1)
+        bottom = jnp.concatenate([dsec, jnp.zeros((2,), dsec.dtype)])[None]
+        jac = jnp.concatenate([top, bottom])
+        if self.jacobian_flow is None:  # the same flow and steps: its end point is the residual's
+            res = jnp.concatenate([y_t - s, self.section(s)[None]])
+        else:
+            res = self.residual(u, p)
+        return res, jac
 
     def corrector_jacobian(self) -> Chord:
         """PALC's default Jacobian rule on this problem (see `PALC`'s `jacobian_rule`)."""

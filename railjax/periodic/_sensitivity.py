@@ -1,0 +1,264 @@
+"""Monodromy matrices from the variational equations with a column-compressed Jacobian.
+
+`jax.jacfwd` through `diffeqsolve` carries one tangent per column of the monodromy through
+every stage of every step: `n + 2` linearisations of the vector field per stage for the
+shooting Jacobian. Vehicle models are sparse (a wheelset's forces depend on its own
+coordinates and its bogie frame's; 384 of the coach's 66 x 66 entries are nonzero), so the
+field's Jacobian `J = df/dy` can be had from far fewer linearisations: with the columns
+coloured so that no two columns of one colour share a row (Curtis, Powell and Reid, 1974),
+`J S` for the 0/1 seed matrix `S` of the colours gives every entry of `J` (21 colours for
+the coach, 26 for the 114-state coach-3d). The sensitivity `Phi = dy(t)/d(y0, p)` then
+follows the variational equations of Schupp (DLR), eq. (5),
+
+    y' = f(y, p),    Phi' = J(y, p) Phi + [0 | df/dp],
+
+integrated by the same explicit Runge-Kutta method on the same steps as `y` (the step-size
+controller looks at `y` only). For an explicit Runge-Kutta method this is exactly the
+derivative of the discrete flow map at frozen step sizes (the method commutes with
+linearisation), so its error is that of the primal flow, O(TOL), as for `jacfwd`.
+"""
+
+import warnings
+
+import diffrax as dfx
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from .._custom_types import Array, Lens, Params, VectorField
+from ._flow import Flow
+
+
+class JacobianSparsity:
+    """The sparsity pattern of a vector field's Jacobian `df/dy`, with a column colouring.
+
+    Hashable and compared by content, so it can be a static field of a jitted problem.
+
+    **Arguments:**
+
+    - `pattern`: boolean `(n, n)` array, `pattern[i, j]` where `df_i/dy_j` may be nonzero.
+      It must hold every entry that is nonzero at *any* state the integration visits: an
+      entry missing from it is silently folded into another column's (see
+      `detect_sparsity`, which checks a detected pattern on states it was not built from).
+
+    **Attributes:** `n`, `colors` (the colour of each column, a greedy largest-first
+    colouring of the column intersection graph), `num_colors`.
+
+    !!! example
+
+        ```python
+        sp = rj.periodic.JacobianSparsity(np.abs(jac) > 0)
+        sp.num_colors        # linearisations per stage instead of n
+        ```
+    """
+
+    def __init__(self, pattern):
+        pattern = np.asarray(pattern, dtype=bool)
+        if pattern.ndim != 2 or pattern.shape[0] != pattern.shape[1] or pattern.shape[0] == 0:
+            raise ValueError(f"JacobianSparsity needs a square (n, n) pattern, got shape "
+                             f"{pattern.shape}")
+        self.pattern = pattern
+        self.pattern.setflags(write=False)
+        self.colors = _greedy_colors(pattern)
+        self.colors.setflags(write=False)
+        self._hash = hash((pattern.shape, pattern.tobytes()))
+
+    @property
+    def n(self) -> int:
+        return self.pattern.shape[0]
+
+    @property
+    def num_colors(self) -> int:
+        return int(self.colors.max()) + 1
+
+    def __hash__(self):
+        return self._hash
+
+    def __eq__(self, other):
+        return (isinstance(other, JacobianSparsity) and other.pattern.shape == self.pattern.shape
+                and bool(np.array_equal(other.pattern, self.pattern)))
+
+    def __repr__(self):
+        return (f"JacobianSparsity(n={self.n}, nonzeros={int(self.pattern.sum())}, "
+                f"colors={self.num_colors})")
+
+    def seeds(self) -> np.ndarray:
+        """The `(num_colors, n)` seed matrix: row `c` sums the unit vectors of colour `c`."""
+        s = np.zeros((self.num_colors, self.n))
+        s[self.colors, np.arange(self.n)] = 1.0
+        return s
+
+    def decompress(self, compressed: Array) -> Array:
+        """The dense `(n, n)` Jacobian from `compressed = J @ seeds().T` `(n, num_colors)`."""
+        # `compressed @ seeds()` puts `compressed[i, colors[j]]` at `(i, j)`; a matrix product
+        # here is several times faster than the equivalent gather on XLA's CPU backend.
+        seeds = jnp.asarray(self.seeds(), dtype=compressed.dtype)
+        return (compressed @ seeds) * jnp.asarray(self.pattern, dtype=compressed.dtype)
+
+
+def _greedy_colors(pattern: np.ndarray) -> np.ndarray:
+    """Colour the columns so that two columns sharing a nonzero row differ (largest first)."""
+    n = pattern.shape[1]
+    p = pattern.astype(np.int64)
+    conflict = (p.T @ p) > 0
+    np.fill_diagonal(conflict, False)
+    colors = -np.ones(n, dtype=np.int64)
+    for j in np.argsort(-pattern.sum(axis=0), kind="stable"):
+        taken = np.zeros(n + 1, dtype=bool)
+        taken[colors[conflict[j] & (colors >= 0)]] = True
+        colors[j] = int(np.argmin(taken))
+    return colors
+
+
+def detect_sparsity(
+    f: VectorField,
+    params: Params,
+    states,
+    *,
+    check_states=None,
+    rtol: float = 1e-9,
+) -> JacobianSparsity | None:
+    """The sparsity of `df/dy` from dense Jacobians at sample states, checked on others.
+
+    The pattern is the union of the nonzero entries of `jax.jacfwd(f)` over `states` (rows
+    of an `(k, n)` array; non-finite Jacobians are skipped). It is then checked on
+    `check_states` (default: `states` perturbed by 1 % of their spread, a fresh sample):
+    the Jacobian recovered from the coloured linearisations must equal the dense one to
+    `rtol` of its largest entry, or `None` is returned (a pattern that misses an entry, or
+    a field whose structure changes from state to state more than the samples show).
+
+    A numerically detected pattern can only cover what the samples exercise: an element
+    that engages only at large amplitude (a bump stop) and couples coordinates that nothing
+    else couples would be missed. Sample the states the integration will visit, or pass a
+    `JacobianSparsity` built from the model's structure.
+
+    **Returns:** a `JacobianSparsity`, or `None` (no finite sample, or the check failed).
+    """
+    states = np.atleast_2d(np.asarray(states, dtype=float))
+    if check_states is None:
+        rng = np.random.default_rng(1)
+        spread = np.std(states, axis=0) + 1e-3 * (1 + np.abs(states).max(axis=0))
+        check_states = states + 0.01 * spread * rng.standard_normal(states.shape)
+    check_states = np.atleast_2d(np.asarray(check_states, dtype=float))
+    # One compiled batch for both sets of states.
+    jac = jax.jit(jax.vmap(jax.jacfwd(lambda y, a: f(0.0, y, a)), in_axes=(0, None)))
+    dense = np.asarray(jac(jnp.asarray(np.concatenate([states, check_states])), params))
+    finite = np.all(np.isfinite(dense), axis=(1, 2))
+    found, check = dense[: len(states)][finite[: len(states)]], dense[len(states):][
+        finite[len(states):]]
+    if len(found) == 0 or len(check) == 0:
+        return None
+    sparsity = JacobianSparsity(np.any(found != 0, axis=0))
+    # The coloured linearisations at a state give `J @ seeds.T` (linear in the seed), so
+    # the check needs no second program: recover `J` from that product and compare.
+    seeds = sparsity.seeds()
+    recovered = (check @ seeds.T @ seeds) * sparsity.pattern  # `decompress`, batched
+    scale = np.max(np.abs(check))
+    err = np.max(np.abs(recovered - check))
+    if not err <= rtol * max(scale, 1e-300):
+        return None
+    return sparsity
+
+
+def _y_norm(error):
+    return optx.rms_norm(error[0])
+
+
+def variational_flow(
+    flow: Flow,
+    f: VectorField,
+    y0: Array,
+    params: Params,
+    where: Lens,
+    t1,
+    sparsity: JacobianSparsity,
+):
+    """`(y(t1), dy(t1)/dy0, dy(t1)/dp)` by the variational equations with coloured Jacobians.
+
+    `p = where(params)` is the scalar parameter of the last column. `flow.solver` must be
+    an explicit Runge-Kutta method (the variational system is integrated with it on the
+    primal's steps; an implicit method would need the whole system in its stage solves).
+    Returns all-NaN arrays if the integration failed, as `Flow.flow` does.
+    """
+    n = y0.shape[0]
+    if sparsity.n != n:
+        raise ValueError(f"the sparsity pattern is {sparsity.n} x {sparsity.n} but the state "
+                         f"has {n} components")
+    seeds = jnp.asarray(sparsity.seeds(), dtype=y0.dtype)
+    k = seeds.shape[0]
+    p0 = where(params)
+
+    def rhs(t, state, args):
+        y, phi = state
+        par, p = args
+
+        def g(z, q):
+            return f(t, z, eqx.tree_at(where, par, q))
+
+        dys = jnp.concatenate([seeds, jnp.zeros((1, n), y.dtype)])
+        dps = jnp.concatenate([jnp.zeros((k,), y.dtype), jnp.ones((1,), y.dtype)])
+        fy, lin = jax.vmap(lambda dy, dp: jax.jvp(g, (y, p), (dy, dp)), out_axes=(None, 0))(
+            dys, dps)
+        jac = sparsity.decompress(lin[:k].T)
+        dphi = jac @ phi
+        dphi = dphi.at[:, n].add(lin[k])
+        return fy, dphi
+
+    controller = flow.controller()
+    if not isinstance(controller, dfx.PIDController):
+        raise ValueError("variational_flow needs a PIDController step-size controller, got "
+                         f"{type(controller).__name__}")
+    controller = eqx.tree_at(lambda c: c.norm, controller, _y_norm)
+    phi0 = jnp.eye(n, n + 1, dtype=y0.dtype)
+    sol = dfx.diffeqsolve(
+        dfx.ODETerm(rhs), flow.solver, 0.0, t1, flow.dt0, (y0, phi0),
+        args=(params, p0), saveat=dfx.SaveAt(t1=True), stepsize_controller=controller,
+        adjoint=flow.adjoint,
+        max_steps=flow.max_steps, throw=False,
+    )
+    ok = sol.result == dfx.RESULTS.successful
+    y1 = jnp.where(ok, sol.ys[0][-1], jnp.nan)
+    phi = jnp.where(ok, sol.ys[1][-1], jnp.nan)
+    return y1, phi[:, :n], phi[:, n]
+
+
+def is_explicit_rk(solver) -> bool:
+    """Whether `solver` is an explicit Runge-Kutta method (`variational_flow` can use it)."""
+    return isinstance(solver, dfx.AbstractERK)
+
+
+def sparsity_for(jacobian_sparsity, flow: Flow, f: VectorField, params: Params, states,
+                 n: int) -> JacobianSparsity | None:
+    """The `JacobianSparsity` for `continue_cycles(jacobian_sparsity=...)`.
+
+    "auto": detected (`detect_sparsity`) for more than 20 states when `flow` is an explicit
+    Runge-Kutta method with a `PIDController`, and kept if its colours plus one cost less
+    than half the `n + 2` tangents of the dense Jacobian; else `None` (dense `jacfwd`).
+    """
+    if jacobian_sparsity is None:
+        return None
+    if isinstance(jacobian_sparsity, str):
+        if jacobian_sparsity != "auto":
+            raise ValueError('jacobian_sparsity must be "auto", None or a JacobianSparsity, '
+                             f"got {jacobian_sparsity!r}")
+        if n <= 20 or not is_explicit_rk(flow.solver) or not isinstance(
+                flow.controller(), dfx.PIDController):
+            return None
+        sp = detect_sparsity(f, params, states)
+        if sp is None or sp.num_colors + 1 > 0.5 * (n + 2):
+            return None
+        return sp
+    if not isinstance(jacobian_sparsity, JacobianSparsity):
+        raise ValueError('jacobian_sparsity must be "auto", None or a JacobianSparsity, got '
+                         f"{type(jacobian_sparsity).__name__}")
+    if jacobian_sparsity.n != n:
+        raise ValueError(f"jacobian_sparsity is for {jacobian_sparsity.n} states, the cycle "
+                         f"has {n}")
+    if not is_explicit_rk(flow.solver):
+        warnings.warn("jacobian_sparsity needs an explicit Runge-Kutta flow; the dense "
+                      "Jacobian is used instead", stacklevel=3)
+        return None
+    return jacobian_sparsity
+

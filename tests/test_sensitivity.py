@@ -1,0 +1,177 @@
+"""Monodromies from the variational equations with coloured Jacobians (`variational_flow`)."""
+
+import diffrax as dfx
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.linalg
+from helpers import hopf_cartesian, subcritical_cycle, subcritical_params
+
+import railjax as rj
+from railjax.periodic import CycleProblem, JacobianSparsity, PoincareSection, detect_sparsity
+from railjax.periodic._sensitivity import variational_flow
+
+TIGHT = rj.Flow(dfx.Tsit5(), rtol=1e-12, atol=1e-14)
+SECTION = PoincareSection(index=1, value=0.0, direction=1)  # v = 0 crossed upwards at x = r
+
+
+def _valid(sp: JacobianSparsity) -> bool:
+    # No two columns of one colour share a nonzero row.
+    for c in range(sp.num_colors):
+        cols = sp.pattern[:, sp.colors == c]
+        if np.any(cols.sum(axis=1) > 1):
+            return False
+    return True
+
+
+def test_colouring_of_simple_patterns():
+    n = 9
+    assert JacobianSparsity(np.eye(n, dtype=bool)).num_colors == 1
+    assert JacobianSparsity(np.ones((n, n), dtype=bool)).num_colors == n
+    tri = np.abs(np.subtract.outer(np.arange(n), np.arange(n))) <= 1
+    assert JacobianSparsity(tri).num_colors == 3
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        pat = rng.random((40, 40)) < 0.08
+        sp = JacobianSparsity(pat)
+        assert _valid(sp)
+        # Greedy colouring needs at most (max conflicts of a column) + 1 colours.
+        conflicts = ((pat.T.astype(int) @ pat.astype(int)) > 0).sum(axis=1) - 1
+        assert sp.num_colors <= conflicts.max() + 1
+        jac = np.where(pat, rng.standard_normal(pat.shape), 0.0)
+        np.testing.assert_allclose(sp.decompress(jnp.asarray(jac @ sp.seeds().T)), jac,
+                                   rtol=0, atol=1e-15)
+    assert JacobianSparsity(tri) == JacobianSparsity(tri.copy())
+    assert hash(JacobianSparsity(tri)) == hash(JacobianSparsity(tri.copy()))
+    with pytest.raises(ValueError, match="square"):
+        JacobianSparsity(np.ones((3, 4), dtype=bool))
+
+
+def _sparse_matrix(n, seed):
+    rng = np.random.default_rng(seed)
+    a = np.where(rng.random((n, n)) < 0.12, rng.standard_normal((n, n)), 0.0)
+    return a - 2.0 * np.eye(n)
+
+
+def test_variational_flow_is_the_matrix_exponential():
+    # y' = p A y: Phi = expm(p A T), dy(T)/dp = T A expm(p A T) y0 (A commutes with expm).
+    n = 25
+    a = _sparse_matrix(n, 0)
+    y0 = jnp.asarray(np.random.default_rng(1).standard_normal(n))
+    params = {"p": jnp.asarray(0.7), "a": jnp.asarray(a)}
+
+    def f(t, y, par):
+        return par["p"] * (par["a"] @ y)
+
+    sp = JacobianSparsity(a != 0)
+    assert sp.num_colors < n // 2
+    t1 = jnp.asarray(1.3)
+    y1, phi, dp = jax.jit(lambda y: variational_flow(TIGHT, f, y, params, lambda q: q["p"],
+                                                     t1, sp))(y0)
+    e = scipy.linalg.expm(0.7 * 1.3 * a)
+    np.testing.assert_allclose(phi, e, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(y1, e @ np.asarray(y0), rtol=0, atol=1e-10)
+    np.testing.assert_allclose(dp, 1.3 * a @ e @ np.asarray(y0), rtol=0, atol=1e-10)
+
+
+def forced_field(t, y, params):
+    """The subcritical normal form driving 20 decaying states (block lower triangular).
+
+    The cycles of the first two states are those of `hopf_cartesian`; state `2 + k` decays
+    at rate `1 + k / 4` and is forced by `x v` (k even) or by the state before it, so on a
+    cycle it oscillates too. The monodromy is block triangular: its eigenvalues are the
+    planar cycle's (1 and `exp(T (4 r^2 - 4 r^4))`) and `exp(-(1 + k / 4) T)`.
+    """
+    head = hopf_cartesian(t, y[:2], params)
+    z = y[2:]
+    rates = 1.0 + jnp.arange(z.shape[0]) / 4.0
+    prev = jnp.concatenate([(y[0] * y[1])[None], z[:-1]])
+    drive = jnp.where(jnp.arange(z.shape[0]) % 2 == 0, y[0] * y[1], 0.5 * prev ** 2)
+    return jnp.concatenate([head, -rates * z + drive])
+
+
+def _forced_cycle(mu):
+    ex = subcritical_cycle(mu, "stable")
+    params = subcritical_params(mu)
+    # Integrate the driven states onto their periodic response from the planar cycle.
+    y = jnp.concatenate([jnp.asarray([ex["r"], 0.0]), jnp.zeros(20)])
+    y = TIGHT.flow(forced_field, y, params, 30 * ex["period"])
+    return ex, params, y
+
+
+def test_sparse_and_dense_shooting_jacobians_agree_on_an_exact_cycle():
+    mu = -0.5
+    ex, params, y = _forced_cycle(mu)
+    section = PoincareSection(index=1, value=0.0, direction=1)
+    states = np.asarray(y)[None] + 1e-3 * np.random.default_rng(0).standard_normal((8, 22))
+    sp = detect_sparsity(forced_field, params, states)
+    assert sp is not None and sp.num_colors <= 4
+    u = jnp.concatenate([y, jnp.asarray([ex["period"]])])
+    p = jnp.asarray(mu)
+    where = lambda q: q["mu"]  # noqa: E731
+    dense = CycleProblem(forced_field, params, where, section, TIGHT)
+    sparse = CycleProblem(forced_field, params, where, section, TIGHT, jacobian_sparsity=sp)
+    both = eqx.filter_jit(lambda prob, u, p: prob.residual_and_jacobian(u, p))
+    rd, jd = both(dense, u, p)
+    rs, js = both(sparse, u, p)
+    assert np.max(np.abs(rd)) < 1e-9  # an exact cycle (the driven states converged)
+    np.testing.assert_allclose(rs, rd, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(js, jd, rtol=0, atol=1e-8)
+    mu_sparse = np.sort(np.abs(np.linalg.eigvals(np.asarray(js[:22, :22]) + np.eye(22))))
+    rates = 1.0 + np.arange(20) / 4.0
+    exact = np.sort(np.concatenate([[1.0, ex["multiplier"]], np.exp(-rates * ex["period"])]))
+    np.testing.assert_allclose(mu_sparse, exact, rtol=1e-9, atol=1e-12)
+
+
+def test_detect_sparsity_refuses_a_pattern_that_the_check_states_break():
+    # A coupling that exists only for y0 > 0: sampled at y0 < 0 it is invisible, and the
+    # check at y0 > 0 must catch it instead of returning a pattern that drops it.
+    def f(t, y, par):
+        return -y + jnp.where(y[0] > 0, y[0] * y[5], 0.0) * jnp.eye(8)[3]
+
+    rng = np.random.default_rng(0)
+    below = -1.0 - rng.random((6, 8))
+    above = 1.0 + rng.random((6, 8))
+    assert detect_sparsity(f, {}, below, check_states=below[::-1]) is not None
+    assert detect_sparsity(f, {}, below, check_states=above) is None
+
+
+def test_continue_cycles_auto_takes_the_coloured_jacobians():
+    # 22 states, the planar subcritical problem driving 20 more: the fold of cycles is the
+    # exact mu = -1 of the planar problem (the driven states do not feed back).
+    params = subcritical_params(-0.5)
+    mu_lens = lambda q: q["mu"]  # noqa: E731
+    ex, _, y = _forced_cycle(-0.5)
+    cycle = rj.find_cycle(forced_field, y, params, flow=TIGHT, section=SECTION,
+                          period_guess=float(ex["period"]))
+    flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
+    cb = rj.continue_cycles(forced_field, cycle, params, mu_lens, p_span=(-1.2, -0.2),
+                            flow=flow, max_steps=40, direction=-1, events=("fold",))
+    assert cb.jacobian_sparsity is not None and cb.jacobian_sparsity.num_colors <= 4
+    (fold,) = cb.fold_points()
+    assert fold.converged and abs(fold.p - (-1.0)) < 1e-8
+    # The multipliers along the branch (from the coloured Jacobians at the looser Jacobian
+    # flow, rtol 1e-8): the planar cycle's radial one and the driven states' exp(-rate T).
+    k = 1  # next to the start, on the stable branch
+    r2 = 1.0 + np.sqrt(1.0 + float(cb.p[k]))
+    period = float(cb.period[k])
+    rates = 1.0 + np.arange(20) / 4.0
+    exact = np.sort(np.concatenate([[1.0, np.exp(period * (4 * r2 - 4 * r2 * r2))],
+                                    np.exp(-rates * period)]))
+    np.testing.assert_allclose(np.sort(np.abs(np.asarray(cb.multipliers[k]))), exact,
+                               rtol=1e-6, atol=1e-12)
+
+
+def test_jacobian_sparsity_bad_input():
+    params = subcritical_params(-0.5)
+    ex, _, y = _forced_cycle(-0.5)
+    cycle = rj.find_cycle(forced_field, y, params, flow=TIGHT, section=SECTION,
+                          period_guess=float(ex["period"]))
+    with pytest.raises(ValueError, match="jacobian_sparsity"):
+        rj.continue_cycles(forced_field, cycle, params, lambda q: q["mu"], p_span=(-1.2, -0.2),
+                           max_steps=2, jacobian_sparsity="sparse")
+    with pytest.raises(ValueError, match="for 3 states"):
+        rj.continue_cycles(forced_field, cycle, params, lambda q: q["mu"], p_span=(-1.2, -0.2),
+                           max_steps=2, jacobian_sparsity=JacobianSparsity(np.eye(3, dtype=bool)))
