@@ -1,4 +1,9 @@
-"""`Flow`: the one place in railjax that integrates an ODE (the only `diffeqsolve` call site)."""
+"""`Flow`: the one place in railjax that integrates an ODE.
+
+`Flow.solve` is the `diffeqsolve` call site for states that are arrays; the other one,
+`variational_flow` (`_sensitivity.py`), integrates the state together with its sensitivity
+matrix, a tuple, with a `Flow`'s solver, tolerances, adjoint and budget.
+"""
 
 from collections.abc import Callable
 

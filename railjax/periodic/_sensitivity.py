@@ -210,6 +210,7 @@ def variational_flow(
     if not isinstance(controller, dfx.PIDController):
         raise ValueError("variational_flow needs a PIDController step-size controller, got "
                          f"{type(controller).__name__}")
+    # `flow`'s solver, tolerances, adjoint and budget; the error measured on `y` alone.
     controller = eqx.tree_at(lambda c: c.norm, controller, _y_norm)
     phi0 = jnp.eye(n, n + 1, dtype=y0.dtype)
     sol = dfx.diffeqsolve(
