@@ -72,3 +72,35 @@ def test_lyapunov_sign_invariant_under_linear_change_of_coordinates():
         )
         (h,) = br.hopf_points()
         assert abs(h.p) < 1e-10 and np.sign(h.lyapunov) == sign
+
+
+def test_only_the_kinds_that_occur_are_located(monkeypatch):
+    # The locators compile second derivatives of the model (tens of seconds on a vehicle):
+    # a branch with a Hopf point and no fold or branch point compiles only the Hopf system,
+    # and a fold-only branch only the fold system. The points are those of the full run.
+    import railjax.continuation._equilibria as eq_mod
+
+    seen = []
+    real = eq_mod._finalize_jit
+
+    def spy(problem, alg, raw, max_special, events, lyapunov):
+        seen.append(events)
+        return real(problem, alg, raw, max_special, events, lyapunov)
+
+    monkeypatch.setattr(eq_mod, "_finalize_jit", spy)
+    a = 1.5
+    params = {"a": jnp.array(a), "b": jnp.array(2.0)}
+    br = rj.continue_equilibria(brusselator, jnp.array([a, 2.0 / a]), params,
+                                lambda p: p["b"], p_span=(1.0, 4.0), ds=0.1, ds_max=0.3)
+    (h,) = br.hopf_points()
+    assert abs(h.p - (1 + a * a)) < 1e-10 and seen[-1] == ("hopf",)
+
+    def saddle_node(t, y, p):  # y' = p - y^2: equilibria +-sqrt(p), a fold at p = 0
+        return jnp.stack([p["p"] - y[0] ** 2])
+
+    br = rj.continue_equilibria(saddle_node, jnp.array([-1.0]), {"p": jnp.array(1.0)},
+                                lambda p: p["p"], p_span=(-0.5, 2.0), ds=0.05, ds_max=0.1,
+                                direction=-1)
+    folds = br.fold_points()
+    assert seen[-1] == ("fold",) and len(folds) == 1
+    assert abs(folds[0].p) < 1e-10 and abs(folds[0].y[0]) < 1e-5

@@ -156,8 +156,10 @@ def test_auto_takes_the_secant_on_a_large_problem(monkeypatch):
                                 ds=0.07, ds_max=0.1, events=("hopf",))
     (h,) = br.hopf_points()
     flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
+    # 45 steps: the last ones before the fold are short (the corrector's tolerance is 1e-8
+    # above 20 states, and steps of 0.003-0.02 close to p = -1 are rejected).
     cb = rj.continue_cycles(padded_field, h, params, mu_lens, p_span=(-1.2, -0.02), flow=flow,
-                            amplitude=0.5, max_steps=30, events=("fold",))
+                            amplitude=0.5, max_steps=45, events=("fold",))
     (fold,) = cb.fold_points()
     _check_exact(fold)
     assert np.max(np.abs(fold.y0[2:])) < 1e-8

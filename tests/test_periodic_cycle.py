@@ -1,5 +1,6 @@
 """find_cycle on problems with exact answers: periods, amplitudes, Floquet multipliers."""
 
+import diffrax as dfx
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -202,3 +203,36 @@ def test_orbit_over_one_period():
     # The polar angle advances by 2 pi over one period at a constant rate.
     angle = np.unwrap(np.arctan2(np.asarray(ys[:, 1]), np.asarray(ys[:, 0])))
     assert abs(angle[-1] - angle[0] - 2 * np.pi) < 1e-7
+
+
+def test_amplitude_budget_and_its_fallback():
+    # The branch points' amplitude integration runs on a capped step budget (its dense
+    # output buffers are sized by the budget); an orbit that needs more steps gets NaN
+    # there, and continue_cycles integrates that orbit again with the flow's own budget.
+    from railjax.continuation._driver import RawBranch
+    from railjax.periodic._cycle_branch import _fill_amplitudes
+
+    mu = -0.5
+    exact = subcritical_cycle(mu, "stable")
+    params = subcritical_params(mu)
+    flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
+    y0 = jnp.array([exact["r"], 0.0])
+    period = jnp.asarray(exact["period"])
+    full = rj.periodic.orbit_amplitude(flow, hopf_cartesian, y0, period, params)
+    np.testing.assert_allclose(np.asarray(full), exact["r"], rtol=1e-9)
+    capped = rj.periodic.orbit_amplitude(flow, hopf_cartesian, y0, period, params,
+                                         max_steps=5)
+    assert np.all(np.isnan(np.asarray(capped)))
+
+    problem = rj.CycleProblem(hopf_cartesian, params, lambda p: p["mu"], SECTION, flow)
+    u = jnp.concatenate([y0, period[None]])[None, :]
+    nan2 = jnp.full((1, 2), jnp.nan)
+    raw = RawBranch(u=u, p=jnp.array([mu]), tau=jnp.zeros((1, 4)),
+                    observed={"amplitude": nan2, "multipliers": nan2 + 0j,
+                              "period": period[None]},
+                    tests=jnp.zeros((1, 2)), num_newton=jnp.zeros(1, jnp.int32),
+                    ds=jnp.zeros(1), num_points=jnp.asarray(1), num_steps=jnp.asarray(1),
+                    result=rj.RESULTS.successful)
+    filled = _fill_amplitudes(problem, raw, 1)
+    np.testing.assert_allclose(np.asarray(filled.observed["amplitude"][0]), exact["r"],
+                               rtol=1e-9)

@@ -213,6 +213,26 @@ def _locate_all(problem: EquilibriumProblem, alg: PALC, raw: RawBranch, max_spec
     )
 
 
+@eqx.filter_jit
+def _candidates(raw: RawBranch):
+    """Whether the branch has any fold, Hopf or branch-point candidate: the masks of
+    `_locate_all`, reduced to three flags.
+
+    `continue_equilibria` hands only the kinds that occur to the compiled locator, so that
+    a branch without folds does not compile the fold system (second derivatives of the
+    model: on the coach the three locators compile in 36 s, the Hopf system alone in 20 s).
+    """
+    i = jnp.arange(raw.u.shape[0] - 1)
+    pair = (i + 1) < raw.num_points
+    tau_p, det = raw.tests[:, 0], raw.tests[:, 1]
+    ev = raw.observed["eigenvalues"]
+    _, n_cplx = _unstable_counts(ev)
+    cross, _ = _hopf_crossings(ev, n_cplx)
+    return (jnp.any(pair & _sign_change(tau_p[:-1], tau_p[1:])),
+            jnp.any(pair[:, None] & cross),
+            jnp.any(pair & _sign_change(det[:-1], det[1:])))
+
+
 def _finalize(problem, alg, raw: RawBranch, max_special: int, events: tuple,
               lyapunov: bool = True):
     ev = raw.observed["eigenvalues"]
@@ -401,7 +421,10 @@ def continue_equilibria(
             f"no equilibrium found near y0 at {float(p0)!r}: Newton did not converge "
             f"(|f(y0)|_max = {res:.3g}); start closer to an equilibrium"
         )
-    branch = _finalize_jit(problem, alg, raw, max_special, tuple(events), lyapunov)
+    present = dict(zip(("fold", "hopf", "branch_point"),
+                       (bool(x) for x in _candidates(raw))))
+    events = tuple(e for e in events if present.get(e, True))
+    branch = _finalize_jit(problem, alg, raw, max_special, events, lyapunov)
     k = int(branch.num_points)
     branch = _trim(branch, k)
     raise_if(throw, branch.result, "continue_equilibria: the run ended abnormally",

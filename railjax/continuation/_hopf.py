@@ -101,9 +101,11 @@ def hopf_value_and_jacobian(residual, z, c):
         def res(u):
             return residual(u, x[n])
 
-        r, aqr = jax.jvp(res, (x[:n],), (qr,))
-        _, aqi = jax.jvp(res, (x[:n],), (qi,))
-        return jnp.concatenate([r, aqr, aqi])
+        # One linearisation for both tangents (`vmap` keeps the primal unbatched): half the
+        # program of two `jvp`s, which matters for the compile time of a large model.
+        r, aq = jax.vmap(lambda t: jax.jvp(res, (x[:n],), (t,)), out_axes=(None, 0))(
+            jnp.stack([qr, qi]))
+        return jnp.concatenate([r, aq[0], aq[1]])
 
     y, gj = value_and_jacfwd(g, z[:n + 1])  # (3n,), (3n, n + 1)
     a = gj[:n, :n]

@@ -51,7 +51,7 @@ from ._cycle import Cycle
 from ._flow import Flow
 from ._section import PoincareSection
 from ._sensitivity import JacobianSparsity, sparsity_for
-from ._shooting import CycleProblem, monodromy_from_jacobian
+from ._shooting import CycleProblem, monodromy_from_jacobian, orbit_amplitude
 
 
 class CycleSpecialPoint(eqx.Module):
@@ -319,6 +319,42 @@ def jacobian_flow_for(jacobian_flow, flow: Flow, n: int) -> Flow | None:
         raise ValueError(f"jacobian_flow must be \"auto\", None or a Flow, got "
                          f"{type(jacobian_flow).__name__}")
     return jacobian_flow
+
+
+def _fill_amplitudes(problem: CycleProblem, raw: RawBranch, k: int) -> RawBranch:
+    """Integrate again, with the flow's own step budget, the orbits whose amplitude the
+    run's capped integration (`AMPLITUDE_MAX_STEPS`) could not give."""
+    amp = np.array(raw.observed["amplitude"][:k])
+    redo = np.flatnonzero(~np.all(np.isfinite(amp), axis=1))
+    if redo.size == 0:
+        return raw
+    n = amp.shape[1]
+
+    @eqx.filter_jit
+    def full(u, p):
+        return orbit_amplitude(problem.flow, problem.vector_field, u[:n], u[n],
+                               problem.params_at(p), problem.amplitude_points)
+
+    for i in redo:
+        amp[i] = np.asarray(full(raw.u[i], raw.p[i]))
+    amp_all = jnp.asarray(raw.observed["amplitude"]).at[:k].set(jnp.asarray(amp))
+    observed = {**raw.observed, "amplitude": amp_all}
+    return eqx.tree_at(lambda r: r.observed, raw, observed)
+
+
+def corrector_tolerance(n: int) -> float:
+    """The default corrector tolerance (`rtol = atol`) of a cycle branch of `n` states.
+
+    1e-9 up to 20 states, 1e-8 above. A shooting residual carries the integration's noise:
+    a perturbation of the unknowns at round-off moves the flow's step sequence and with it
+    the residual by the flow's error. On the 66-state coach (Tsit5, rtol 1e-10) that noise
+    is 1e-13 at 75 m/s but 1e-9 once the wheelsets run into flange contact (150-160 m/s),
+    where a 1e-9 test makes convergence a matter of chance: the branch crawled through
+    153-157 m/s in 150 steps of 0.02-0.3, against 60 steps for 153-159 m/s with 1e-8.
+    Newton's closing iteration still polishes each point quadratically where the noise
+    allows it, so accuracy is lost only where the flow could not deliver it anyway.
+    """
+    return 1e-9 if n <= 20 else 1e-8
 
 
 def _sample_states(base, per_scale: int = 4, scales=(1e-4, 1e-3, 1e-2)) -> np.ndarray:
@@ -726,7 +762,10 @@ def continue_cycles(
       coefficient); if that first cycle cannot be corrected, 10 and 100 times smaller ones
       are tried.
     - `ds`, `ds_max`, `max_steps`, `direction`, `algorithm`: as in `continue_equilibria`;
-      `direction` defaults to away from the Hopf point, else to increasing `p`.
+      `direction` defaults to away from the Hopf point, else to increasing `p`. The default
+      algorithm's corrector converges at `rtol = atol = 1e-9`, or 1e-8 for more than 20
+      states (`corrector_tolerance`: a large model's shooting residual can carry 1e-9 of
+      integration noise).
     - `u_scale`, `p_scale`: arclength scaling (defaults: ten times the start cycle's
       amplitude, a tenth of `p_span`).
     - `events`: the special points to detect.
@@ -824,8 +863,9 @@ def continue_cycles(
                                jacobian_sparsity=sparsity(s0, p0))
         alg = user_algorithm
         if alg is None:
+            tol = corrector_tolerance(n_states)
             alg = PALC(
-                corrector=optx.Newton(rtol=1e-9, atol=1e-9),
+                corrector=optx.Newton(rtol=tol, atol=tol),
                 stepsize=NewtonCountStepSize(ds=ds, ds_min=1e-6 * ds, ds_max=ds_max),
                 u_scale=u_scale if u_scale is not None else 10.0 * max(amp0, 1e-12),
                 p_scale=p_scale if p_scale is not None else float(p_span[1] - p_span[0]) / 10,
@@ -850,6 +890,7 @@ def continue_cycles(
             "residual did not converge (try a smaller `amplitude`, another `section`, or a "
             "tighter `flow`)"
         )
+    raw = _fill_amplitudes(problem, raw, k)
     amp = np.asarray(raw.observed["amplitude"][:k])
     n = u0.shape[0] - 1
     if np.all(np.max(amp, axis=1) < 1e-9):

@@ -1,5 +1,6 @@
 """Single shooting on a Poincare section: the residual map of Schupp (DLR), eqs. (3)-(4)."""
 
+import dataclasses
 import diffrax as dfx
 import equinox as eqx
 import jax
@@ -38,19 +39,32 @@ def monodromy_from_jacobian(jac_u: Float[Array, "m m"]) -> Float[Array, "n n"]:
     return jac_u[:n, :n] + jnp.eye(n, dtype=jac_u.dtype)
 
 
+# Step budget of the branch points' amplitude integrations (`CycleProblem.observe`).
+# diffrax sizes (and fills) the dense-output buffers by `max_steps`: with the default budget
+# of 100 000 steps that is 0.19 s of the coach's 0.25 s amplitude integration (742 steps;
+# about 0.5 GB of buffers), paid at every branch point. An orbit that needs more steps gets
+# NaN there, and `continue_cycles` integrates it again with the flow's own budget.
+AMPLITUDE_MAX_STEPS = 4096
+
+
 def orbit_amplitude(
-    flow: Flow, f: VectorField, s: Array, period, params: Params, num: int = 64
+    flow: Flow, f: VectorField, s: Array, period, params: Params, num: int = 64,
+    max_steps: int | None = None,
 ) -> Float[Array, " n"]:
     """`max_t |y_i(t)|` over one period of the orbit through `s`, for every component `i`.
 
     One integration over `[0, T]` with dense output, sampled at `num + 1` points; around
     each component's largest sample the extremum is refined by Newton's method on
     `dy_i/dt = f_i(y(t)) = 0` along the dense interpolant (`d/dt f_i = grad f_i . f`).
+    `max_steps` (default: the flow's) is the step budget of that integration; its output
+    buffers are sized by it.
 
     **Returns:**
 
-    An array of shape `(n,)`; NaN if the integration failed.
+    An array of shape `(n,)`; NaN if the integration failed (or ran out of steps).
     """
+    if max_steps is not None:
+        flow = dataclasses.replace(flow, max_steps=int(max_steps))
     ts = period * jnp.linspace(0.0, 1.0, num + 1)
     # Samples from the dense interpolant (which is what `SaveAt(ts=...)` would store too):
     # `SaveAt(ts=...)` adds diffrax's runtime checks on `ts`, host callbacks that keep the
@@ -175,6 +189,7 @@ class CycleProblem(AbstractContinuationProblem):
         s, period = u[:-1], u[-1]
         mu = floquet_multipliers(monodromy_from_jacobian(jac_u))
         amp = orbit_amplitude(
-            self.flow, self.vector_field, s, period, self.params_at(p), self.amplitude_points
+            self.flow, self.vector_field, s, period, self.params_at(p), self.amplitude_points,
+            max_steps=min(self.flow.max_steps, AMPLITUDE_MAX_STEPS),
         )
         return {"multipliers": mu, "period": period, "amplitude": amp}
