@@ -1,6 +1,7 @@
 """Single shooting on a Poincare section: the residual map of Schupp (DLR), eqs. (3)-(4)."""
 
 import dataclasses
+
 import diffrax as dfx
 import equinox as eqx
 import jax
