@@ -52,7 +52,7 @@ def main():
                     help="experiment: Jacobian flow = the shooting flow with rtol and atol "
                          "times this factor (overrides --jacobian-flow)")
     ap.add_argument("--cycle-ds-max", type=float, default=None,
-                    help="experiment: continue_cycles' ds_max (default: its own)")
+                    help="critical_speeds' cycle_ds_max (default: its own, \"auto\")")
     ap.add_argument("--tag", default="")
     args = ap.parse_args()
     store = args.kernel_store or tempfile.mkdtemp(prefix="rj-kernels-")
@@ -60,13 +60,6 @@ def main():
     rj.use_kernel_store(store)  # as the command line does
     load0 = os.getloadavg()
     model = rj.vehicles.load(args.model)
-    if args.cycle_ds_max is not None:
-        import functools
-
-        import railjax.critical._analysis as analysis
-
-        analysis.continue_cycles = functools.partial(analysis.continue_cycles,
-                                                     ds_max=args.cycle_ds_max)
     steps = []
     t_start = time.perf_counter()
 
@@ -91,6 +84,7 @@ def main():
                                             atol=flow.atol * args.jacobian_loosen)
     res = rj.critical_speeds(model, v_range=tuple(args.v_range), max_steps_cycles=args.max_steps,
                              callback=callback, jacobian_flow=jacobian_flow,
+                             cycle_ds_max=args.cycle_ds_max or "auto",
                              jacobian_sparsity=None if args.jacobian_sparsity == "none" else "auto")
     total = time.perf_counter() - t_start
     diag = res.diagnostics

@@ -221,6 +221,12 @@ def test_critical_speeds_bad_range(wheelset):
         rj.critical_speeds(wheelset, v_range=(float("nan"), 100.0))
 
 
+def test_critical_speeds_bad_cycle_step(wheelset):
+    for bad in (-1.0, 0.0, float("nan"), "big"):
+        with pytest.raises(ValueError, match="cycle_ds_max"):
+            rj.critical_speeds(wheelset, v_range=(10.0, 100.0), cycle_ds_max=bad)
+
+
 def test_critical_speeds_unknown_state(wheelset):
     with pytest.raises(ValueError, match="unknown state 'nope'.*y_ws"):
         rj.critical_speeds(wheelset, v_range=(10.0, 100.0), state="nope")

@@ -104,3 +104,44 @@ def test_only_the_kinds_that_occur_are_located(monkeypatch):
     folds = br.fold_points()
     assert seen[-1] == ("fold",) and len(folds) == 1
     assert abs(folds[0].p) < 1e-10 and abs(folds[0].y[0]) < 1e-5
+
+
+def padded_hopf(t, y, params):
+    """The subcritical normal form beside 20 decaying states (rates 1..20): 22 states."""
+    return jnp.concatenate([hopf_cartesian(t, y[:2], params),
+                            -jnp.arange(1.0, 21.0) * y[2:]])
+
+
+def test_hopf_secant_on_a_large_model_matches_the_hopf_system(monkeypatch):
+    # Above 20 states "auto" locates Hopf points by the secant on the crossing pair's real
+    # part (no second derivatives compiled): the exact Hopf point mu = 0, omega = 1 of the
+    # padded normal form, as the Hopf system finds it, with its eigenvector.
+    import railjax.continuation._equilibria as eq_mod
+
+    seen = []
+    real = eq_mod._finalize_jit
+
+    def spy(problem, alg, raw, max_special, events, lyapunov):
+        seen.append(events)
+        return real(problem, alg, raw, max_special, events, lyapunov)
+
+    monkeypatch.setattr(eq_mod, "_finalize_jit", spy)
+    params = subcritical_params(-0.5)
+    found = {}
+    for locator in ("auto", "newton"):
+        br = rj.continue_equilibria(padded_hopf, jnp.zeros(22), params, mu_lens,
+                                    p_span=(-0.5, 0.5), ds=0.07, ds_max=0.1, lyapunov=False,
+                                    hopf_locator=locator)
+        (h,) = br.hopf_points()
+        found[locator] = h
+        assert h.converged and abs(h.p) < 1e-10 and abs(h.omega - 1.0) < 1e-10
+        assert np.max(np.abs(h.y)) < 1e-10
+        a = jax.jacfwd(lambda y: padded_hopf(0.0, y, {**params, "mu": jnp.array(h.p)}))(h.y)
+        np.testing.assert_allclose(np.asarray(a) @ h.eigenvector, 1j * h.omega * h.eigenvector,
+                                   atol=1e-9)
+        assert abs(np.linalg.norm(h.eigenvector) - 1.0) < 1e-12
+    assert "hopf" not in seen[0] and "hopf" in seen[1]
+    assert abs(found["auto"].p - found["newton"].p) < 1e-10
+    with pytest.raises(ValueError, match="hopf_locator"):
+        rj.continue_equilibria(padded_hopf, jnp.zeros(22), params, mu_lens, p_span=(-0.5, 0.5),
+                               hopf_locator="bisect")

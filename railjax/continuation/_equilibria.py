@@ -10,8 +10,8 @@ from .._kernels import kernel
 from .._misc import check_finite_tree, check_float64
 from .._results import _STOPPED_OK, raise_if
 from ._branch import BRANCH_POINT, FOLD, HOPF, EquilibriumBranch, SpecialPoints
-from ._driver import RawBranch, run_continuation, run_continuation_scan
-from ._hopf import first_lyapunov, locate_hopf
+from ._driver import RawBranch, _start, _step, run_continuation, run_continuation_scan
+from ._hopf import first_lyapunov, locate_hopf, normalise_eigenvector
 from ._locate import locate_branch_point, locate_fold
 from ._palc import PALC
 from ._problem import EquilibriumProblem, check_lens
@@ -233,6 +233,147 @@ def _candidates(raw: RawBranch):
             jnp.any(pair & _sign_change(det[:-1], det[1:])))
 
 
+# -- Hopf points by a secant on the crossing pair's real part (large models) ----------------
+
+
+def hopf_locator_for(hopf_locator, n: int) -> str:
+    """"newton" (the Hopf system) or "secant" for `hopf_locator` on an `n`-state model."""
+    if hopf_locator == "auto":
+        return "secant" if n > 20 else "newton"
+    if hopf_locator not in ("newton", "secant"):
+        raise ValueError(f'hopf_locator must be "auto", "newton" or "secant", got '
+                         f"{hopf_locator!r}")
+    return hopf_locator
+
+
+@eqx.filter_jit
+def _crossings(raw: RawBranch):
+    ev = raw.observed["eigenvalues"]
+    _, n_cplx = _unstable_counts(ev)
+    cross, partner = _hopf_crossings(ev, n_cplx)
+    i = jnp.arange(raw.u.shape[0] - 1)
+    return cross & ((i + 1) < raw.num_points)[:, None], partner
+
+
+@eqx.filter_jit
+def _spectrum(problem, alg, u, p):
+    a = alg.jacobian(problem, u, p)[:, :u.shape[0]]
+    return jnp.linalg.eig(a)
+
+
+_first_lyapunov_jit = eqx.filter_jit(first_lyapunov)
+
+
+def _upper_nearest(lam, target):
+    upper = lam.imag > _COMPLEX_TOL * (1.0 + np.abs(lam))
+    return int(np.argmin(np.where(upper, np.abs(lam - target), np.inf)))
+
+
+def _secant_hopfs(problem, alg, raw: RawBranch, p_span, max_steps: int, max_special: int,
+                  lyapunov: bool, max_iter: int = 30, rtol: float = 1e-13):
+    """Hopf points located by an Illinois iteration on `Re(lambda)` of the crossing pair.
+
+    Each iterate is a correction of the run's own compiled step (on the hyperplane through a
+    point of the chord between the two branch points, orthogonal to the interpolated
+    tangent), whose spectrum the step computes anyway; `omega` and the eigenvector come
+    from one eigendecomposition at the last iterate. No second derivatives of the model
+    are compiled (the Hopf system's Jacobian needs `d(A q)/du`: 20 s of compilation for
+    the coach). Converged when the speed moves by less than `rtol (1 + |p|)` (or the real
+    part is zero); `precision` is that last move.
+    """
+    n = raw.u.shape[1]
+    k = int(raw.num_points)
+    cross, partner = (np.asarray(x) for x in _crossings(raw))
+    ev = np.asarray(raw.observed["eigenvalues"])
+    u, p, tau = np.asarray(raw.u), np.asarray(raw.p), np.asarray(raw.tau)
+    w = np.asarray(alg.weights(n, jnp.float64))
+    out = []
+    for flat in np.flatnonzero(cross.reshape(-1))[:max_special]:
+        i0, j = divmod(int(flat), n)
+        if i0 + 1 >= k:
+            continue
+        lam_a, lam_b = ev[i0, partner[i0, j]], ev[i0 + 1, j]
+        xa = np.concatenate([u[i0], p[i0:i0 + 1]])
+        xb = np.concatenate([u[i0 + 1], p[i0 + 1:i0 + 2]])
+        ta, tb = tau[i0], tau[i0 + 1]
+        ga, gb = float(lam_a.real), float(lam_b.real)
+        la, lb = lam_a, lam_b
+        best, converged, precision, side, x_prev = None, False, np.inf, 0, xb
+        for _ in range(max_iter):
+            t = ga / (ga - gb) if ga != gb else np.nan
+            if not 0.0 <= t <= 1.0:  # no sign change (a candidate by the count fallback)
+                t = 0.5
+            x = xa + t * (xb - xa)
+            tn = ta + t * (tb - ta)
+            tn = tn / np.sqrt(np.sum(w * tn * tn))
+            state = _start(problem, alg, x[:n], np.float64(x[n]), np.asarray(1.0), tn)
+            st = _step(problem, alg, state, p_span, max_steps)
+            if not bool(st.accepted):
+                break
+            lam = np.asarray(st.observed["eigenvalues"])
+            lc = lam[_upper_nearest(lam, la + t * (lb - la))]
+            gc = float(lc.real)
+            xc = np.concatenate([np.asarray(st.u), np.asarray(st.p).reshape(1)])
+            if not (np.isfinite(gc) and np.all(np.isfinite(xc))):
+                break
+            best = (xc, lc)
+            precision = abs(float(xc[n]) - float(x_prev[n]))
+            if gc == 0.0 or precision <= rtol * (1.0 + abs(float(xc[n]))):
+                converged = True
+                break
+            if gc * gb < 0:
+                xa, ta, ga, la = xb, tb, gb, lb
+                side = 0
+            else:
+                ga = ga / 2 if side == 1 else ga  # Illinois
+                side = 1
+            xb, tb, gb, lb = xc, np.asarray(st.tau), gc, lc
+            x_prev = xc
+        if best is None:
+            continue
+        xc, lc = best
+        lam, vecs = (np.asarray(a) for a in _spectrum(problem, alg, jnp.asarray(xc[:n]),
+                                                      jnp.asarray(np.float64(xc[n]))))
+        m = _upper_nearest(lam, lc)
+        omega = float(lam[m].imag)
+        q = np.asarray(normalise_eigenvector(jnp.asarray(vecs[:, m])))
+        dup = any(abs(o[1] - xc[n]) <= 1e-8 * (1 + abs(xc[n]))
+                  and abs(o[2] - omega) <= 1e-6 * (1 + abs(omega)) for o in out)
+        if dup:
+            continue
+        l1 = np.nan
+        if lyapunov:
+            l1 = float(_first_lyapunov_jit(problem, jnp.asarray(xc[:n]),
+                                           jnp.asarray(np.float64(xc[n])),
+                                           jnp.asarray(omega), jnp.asarray(q)))
+        out.append((i0, float(xc[n]), omega, xc[:n], q, l1, converged, precision))
+    return out
+
+
+def _put_hopfs(special: SpecialPoints, hopfs, max_special: int) -> SpecialPoints:
+    """`special` with its Hopf slots (the second block of `max_special`) set to `hopfs`."""
+    sl = slice(max_special, 2 * max_special)
+    n = special.y.shape[1]
+    idx = np.full(max_special, -1)
+    pp, om, l1, prec = (np.full(max_special, np.nan) for _ in range(4))
+    y = np.full((max_special, n), np.nan)
+    q = np.full((max_special, n), np.nan + 0j)
+    valid, conv = np.zeros(max_special, bool), np.zeros(max_special, bool)
+    for r, (i0, p_h, omega, y_h, q_h, l1_h, ok, pr) in enumerate(hopfs):
+        idx[r], pp[r], om[r], y[r], q[r], l1[r] = i0, p_h, omega, y_h, q_h, l1_h
+        valid[r], conv[r], prec[r] = True, ok, pr
+
+    def put(a, v):
+        return jnp.asarray(a).at[sl].set(jnp.asarray(v, dtype=jnp.asarray(a).dtype))
+
+    return SpecialPoints(
+        kind=put(special.kind, np.full(max_special, HOPF)), index=put(special.index, idx),
+        p=put(special.p, pp), y=put(special.y, y), omega=put(special.omega, om),
+        eigenvector=put(special.eigenvector, q), lyapunov=put(special.lyapunov, l1),
+        valid=put(special.valid, valid), converged=put(special.converged, conv),
+        precision=put(special.precision, prec))
+
+
 def _finalize(problem, alg, raw: RawBranch, max_special: int, events: tuple,
               lyapunov: bool = True):
     ev = raw.observed["eigenvalues"]
@@ -361,6 +502,7 @@ def continue_equilibria(
     throw: bool = False,
     checkpoint=None,
     lyapunov: bool = True,
+    hopf_locator="auto",
 ) -> EquilibriumBranch:
     """Follow a branch of equilibria of `y' = f(t, y, params)` in the parameter `where(params)`.
 
@@ -399,6 +541,12 @@ def continue_equilibria(
     - `lyapunov`: compute first Lyapunov coefficients at Hopf points. They need third
       derivatives of `f`, whose compilation can take minutes for large models or tabulated
       contact; `False` leaves them NaN.
+    - `hopf_locator`: how Hopf points are located: "newton" (Newton on the Hopf system
+      `(G, A q - i omega q, c^H q - 1)`, whose Jacobian needs the second derivatives
+      `d(A q)/du`), "secant" (an Illinois iteration on the crossing pair's real part, each
+      iterate a correction of the run's compiled step, then one eigendecomposition for
+      `omega` and `q`: first derivatives only, which saves 20 s of compilation on the
+      66-state coach), or "auto" (the secant above 20 states, Newton below).
 
     **Returns:** an `EquilibriumBranch`.
 
@@ -406,6 +554,7 @@ def continue_equilibria(
     pick a scalar leaf, a vector field of the wrong shape or dtype, no equilibrium near `y0`).
     """
     y0, p0, p_span = _validate(f, y0, params, where, p_span)
+    hopf_locator_for(hopf_locator, int(np.shape(y0)[0]))  # a bad name fails before the run
     scales = None
     if algorithm is None and ds is None and ds_max is None:
         scales = _problem_scales(f, y0, params, where, p_span)
@@ -424,7 +573,15 @@ def continue_equilibria(
     present = dict(zip(("fold", "hopf", "branch_point"),
                        (bool(x) for x in _candidates(raw))))
     events = tuple(e for e in events if present.get(e, True))
+    secant = "hopf" in events and hopf_locator_for(hopf_locator, y0.shape[0]) == "secant"
+    if secant:
+        events = tuple(e for e in events if e != "hopf")
     branch = _finalize_jit(problem, alg, raw, max_special, events, lyapunov)
+    if secant:
+        hopfs = _secant_hopfs(problem, alg, raw, jnp.asarray(p_span), max_steps, max_special,
+                              lyapunov)
+        branch = eqx.tree_at(lambda b: b.special, branch,
+                             _put_hopfs(branch.special, hopfs, max_special))
     k = int(branch.num_points)
     branch = _trim(branch, k)
     raise_if(throw, branch.result, "continue_equilibria: the run ended abnormally",

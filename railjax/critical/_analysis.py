@@ -98,6 +98,7 @@ def critical_speeds(
     amplitude: float | None = None,
     max_steps_equilibria: int = 200,
     max_steps_cycles: int = 250,
+    cycle_ds_max="auto",
     fold_locator="auto",
     jacobian_flow="auto",
     jacobian_sparsity="auto",
@@ -126,8 +127,13 @@ def critical_speeds(
       lateral displacement, `y_ws1`).
     - `amplitude`: amplitude of the first cycle off the Hopf point (see `continue_cycles`).
     - `max_steps_equilibria`, `max_steps_cycles`: step budgets (250 cycle steps: the
-      coach's whole hunting branch over 20-160 m/s takes 207, most of the last 100 in
-      a narrow wiggle of folds near flange contact at 153-158 m/s).
+      coach's whole hunting branch over 20-160 m/s takes 147, about 45 of them in a
+      narrow wiggle of folds and torus points near flange contact at 153-158 m/s).
+    - `cycle_ds_max`: the largest step of the cycle continuation (`continue_cycles`'
+      `ds_max`, in its weighted arclength): "auto" takes 3 above 20 states, else 1 (the
+      coach: its whole branch to 160 m/s in 116 steps and 182 s with 3, 147 steps and
+      335 s with 1; most of its steps below 150 m/s converge with one Jacobian at the
+      largest step allowed).
     - `fold_locator`: how the folds of the hunting branch are located (see
       `continue_cycles`): "auto" takes the secant on the branch's tangent for models of more
       than 20 states (the coach: first derivatives only, a few corrector steps of the run's
@@ -168,6 +174,11 @@ def critical_speeds(
         # A railway vehicle's creepages divide by the speed: at v = 0 its field is NaN.
         raise ValueError(f"v_range must hold positive speeds (m/s) for a vehicle model, got "
                          f"{v_range}; start at a small speed such as 1 m/s")
+    if not (isinstance(cycle_ds_max, str) and cycle_ds_max == "auto") and not (
+            isinstance(cycle_ds_max, (int, float)) and np.isfinite(cycle_ds_max)
+            and cycle_ds_max > 0):
+        raise ValueError(f'cycle_ds_max must be "auto" or a positive number, got '
+                         f"{cycle_ds_max!r}")
     f, params, where = _unpack(model)
     i_state, state_name = _state_index(model, state)
     params = set_param(params, where, v_lo)
@@ -197,8 +208,12 @@ def critical_speeds(
         return CriticalSpeeds(h.p, np.nan, h.frequency, "unknown", h.lyapunov, np.nan, np.nan,
                               state_name, eq, None, h, None, hopf_guess, None, diagnostics)
     t0 = time.perf_counter()
+    n_states = int(np.shape(h.y)[0])
+    if cycle_ds_max == "auto":
+        cycle_ds_max = 3.0 if n_states > 20 else 1.0
     cb = continue_cycles(f, h, params, where, p_span=(v_lo, v_hi), flow=flow,
                          amplitude=amplitude, max_steps=max_steps_cycles,
+                         ds_max=float(cycle_ds_max),
                          fold_locator=fold_locator, jacobian_flow=jacobian_flow,
                          jacobian_sparsity=jacobian_sparsity,
                          locate=locate, progress=progress, callback=callback)
