@@ -75,9 +75,10 @@ def test_lyapunov_sign_invariant_under_linear_change_of_coordinates():
 
 
 def test_only_the_kinds_that_occur_are_located(monkeypatch):
-    # The locators compile second derivatives of the model (tens of seconds on a vehicle):
-    # a branch with a Hopf point and no fold or branch point compiles only the Hopf system,
-    # and a fold-only branch only the fold system. The points are those of the full run.
+    # Above 20 states the locators compile second derivatives of the model (tens of seconds
+    # on a vehicle): a branch with a Hopf point and no fold or branch point compiles no
+    # fold or branch-point system, and a fold-only branch only the fold system. The points
+    # are those of the full run. Small models keep all kinds (one program for every run).
     import railjax.continuation._equilibria as eq_mod
 
     seen = []
@@ -90,20 +91,28 @@ def test_only_the_kinds_that_occur_are_located(monkeypatch):
     monkeypatch.setattr(eq_mod, "_finalize_jit", spy)
     a = 1.5
     params = {"a": jnp.array(a), "b": jnp.array(2.0)}
-    br = rj.continue_equilibria(brusselator, jnp.array([a, 2.0 / a]), params,
-                                lambda p: p["b"], p_span=(1.0, 4.0), ds=0.1, ds_max=0.3)
+
+    def padded_brusselator(t, y, p):
+        return jnp.concatenate([brusselator(t, y[:2], p), -y[2:]])
+
+    y0 = jnp.concatenate([jnp.array([a, 2.0 / a]), jnp.zeros(20)])
+    br = rj.continue_equilibria(padded_brusselator, y0, params, lambda p: p["b"],
+                                p_span=(1.0, 4.0), ds=0.1, ds_max=0.3, lyapunov=False,
+                                hopf_locator="newton")
     (h,) = br.hopf_points()
-    assert abs(h.p - (1 + a * a)) < 1e-10 and seen[-1] == ("hopf",)
+    assert abs(h.p - (1 + a * a)) < 1e-10 and abs(h.omega - a) < 1e-10
+    assert seen[-1] == ("hopf",)
 
     def saddle_node(t, y, p):  # y' = p - y^2: equilibria +-sqrt(p), a fold at p = 0
-        return jnp.stack([p["p"] - y[0] ** 2])
+        return jnp.concatenate([jnp.stack([p["p"] - y[0] ** 2]), -y[1:]])
 
-    br = rj.continue_equilibria(saddle_node, jnp.array([-1.0]), {"p": jnp.array(1.0)},
-                                lambda p: p["p"], p_span=(-0.5, 2.0), ds=0.05, ds_max=0.1,
-                                direction=-1)
-    folds = br.fold_points()
-    assert seen[-1] == ("fold",) and len(folds) == 1
-    assert abs(folds[0].p) < 1e-10 and abs(folds[0].y[0]) < 1e-5
+    for n in (1, 21):
+        br = rj.continue_equilibria(saddle_node, jnp.zeros(n).at[0].set(-1.0),
+                                    {"p": jnp.array(1.0)}, lambda p: p["p"], p_span=(-0.5, 2.0),
+                                    ds=0.05, ds_max=0.1, direction=-1)
+        folds = br.fold_points()
+        assert len(folds) == 1 and abs(folds[0].p) < 1e-10 and abs(folds[0].y[0]) < 1e-5
+        assert seen[-1] == (("fold", "hopf", "branch_point") if n == 1 else ("fold",))
 
 
 def padded_hopf(t, y, params):

@@ -218,9 +218,11 @@ def _candidates(raw: RawBranch):
     """Whether the branch has any fold, Hopf or branch-point candidate: the masks of
     `_locate_all`, reduced to three flags.
 
-    `continue_equilibria` hands only the kinds that occur to the compiled locator, so that
-    a branch without folds does not compile the fold system (second derivatives of the
-    model: on the coach the three locators compile in 36 s, the Hopf system alone in 20 s).
+    For models of more than 20 states `continue_equilibria` hands only the kinds that occur
+    to the compiled locator, so that a branch without folds does not compile the fold
+    system (second derivatives of the model: on the coach the three locators compile in
+    36 s, the Hopf system alone in 20 s). Small models keep one locator program for every
+    branch, whatever it holds (no recompilation between runs).
     """
     i = jnp.arange(raw.u.shape[0] - 1)
     pair = (i + 1) < raw.num_points
@@ -570,9 +572,14 @@ def continue_equilibria(
             f"no equilibrium found near y0 at {float(p0)!r}: Newton did not converge "
             f"(|f(y0)|_max = {res:.3g}); start closer to an equilibrium"
         )
-    present = dict(zip(("fold", "hopf", "branch_point"),
-                       (bool(x) for x in _candidates(raw))))
-    events = tuple(e for e in events if present.get(e, True))
+    if int(np.shape(y0)[0]) > 20:
+        # Large models: compile only the locators of kinds that occur (one locator program
+        # per kind set; small models keep one program for every branch).
+        present = dict(zip(("fold", "hopf", "branch_point"),
+                           (bool(x) for x in _candidates(raw))))
+        events = tuple(e for e in events if present.get(e, True))
+    else:
+        events = tuple(events)
     secant = "hopf" in events and hopf_locator_for(hopf_locator, y0.shape[0]) == "secant"
     if secant:
         events = tuple(e for e in events if e != "hopf")
