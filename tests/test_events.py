@@ -74,11 +74,9 @@ def test_lyapunov_sign_invariant_under_linear_change_of_coordinates():
         assert abs(h.p) < 1e-10 and np.sign(h.lyapunov) == sign
 
 
-def test_only_the_kinds_that_occur_are_located(monkeypatch):
-    # Above 20 states the locators compile second derivatives of the model (tens of seconds
-    # on a vehicle): a branch with a Hopf point and no fold or branch point compiles no
-    # fold or branch-point system, and a fold-only branch only the fold system. The points
-    # are those of the full run. Small models keep all kinds (one program for every run).
+@pytest.fixture
+def located_kinds(monkeypatch):
+    """The `events` of every call of the equilibria's compiled locator, in order."""
     import railjax.continuation._equilibria as eq_mod
 
     seen = []
@@ -89,6 +87,15 @@ def test_only_the_kinds_that_occur_are_located(monkeypatch):
         return real(problem, alg, raw, max_special, events, lyapunov)
 
     monkeypatch.setattr(eq_mod, "_finalize_jit", spy)
+    return seen
+
+
+def test_only_the_kinds_that_occur_are_located(located_kinds):
+    # Above 20 states the locators compile second derivatives of the model (tens of seconds
+    # on a vehicle): a branch with a Hopf point and no fold or branch point compiles no
+    # fold or branch-point system, and a fold-only branch only the fold system. The points
+    # are those of the full run. Small models keep all kinds (one program for every run).
+    seen = located_kinds
     a = 1.5
     params = {"a": jnp.array(a), "b": jnp.array(2.0)}
 
@@ -121,20 +128,11 @@ def padded_hopf(t, y, params):
                             -jnp.arange(1.0, 21.0) * y[2:]])
 
 
-def test_hopf_secant_on_a_large_model_matches_the_hopf_system(monkeypatch):
+def test_hopf_secant_on_a_large_model_matches_the_hopf_system(located_kinds):
     # Above 20 states "auto" locates Hopf points by the secant on the crossing pair's real
     # part (no second derivatives compiled): the exact Hopf point mu = 0, omega = 1 of the
     # padded normal form, as the Hopf system finds it, with its eigenvector.
-    import railjax.continuation._equilibria as eq_mod
-
-    seen = []
-    real = eq_mod._finalize_jit
-
-    def spy(problem, alg, raw, max_special, events, lyapunov):
-        seen.append(events)
-        return real(problem, alg, raw, max_special, events, lyapunov)
-
-    monkeypatch.setattr(eq_mod, "_finalize_jit", spy)
+    seen = located_kinds
     params = subcritical_params(-0.5)
     found = {}
     for locator in ("auto", "newton"):

@@ -224,14 +224,10 @@ def _candidates(raw: RawBranch):
     36 s, the Hopf system alone in 20 s). Small models keep one locator program for every
     branch, whatever it holds (no recompilation between runs).
     """
-    i = jnp.arange(raw.u.shape[0] - 1)
-    pair = (i + 1) < raw.num_points
+    pair = (jnp.arange(raw.u.shape[0] - 1) + 1) < raw.num_points
     tau_p, det = raw.tests[:, 0], raw.tests[:, 1]
-    ev = raw.observed["eigenvalues"]
-    _, n_cplx = _unstable_counts(ev)
-    cross, _ = _hopf_crossings(ev, n_cplx)
-    return (jnp.any(pair & _sign_change(tau_p[:-1], tau_p[1:])),
-            jnp.any(pair[:, None] & cross),
+    cross, _ = _branch_crossings(raw)
+    return (jnp.any(pair & _sign_change(tau_p[:-1], tau_p[1:])), jnp.any(cross),
             jnp.any(pair & _sign_change(det[:-1], det[1:])))
 
 
@@ -248,13 +244,16 @@ def hopf_locator_for(hopf_locator, n: int) -> str:
     return hopf_locator
 
 
-@eqx.filter_jit
-def _crossings(raw: RawBranch):
+def _branch_crossings(raw: RawBranch):
+    """`_hopf_crossings` of a recorded branch, limited to its steps between computed points."""
     ev = raw.observed["eigenvalues"]
     _, n_cplx = _unstable_counts(ev)
     cross, partner = _hopf_crossings(ev, n_cplx)
-    i = jnp.arange(raw.u.shape[0] - 1)
-    return cross & ((i + 1) < raw.num_points)[:, None], partner
+    pair = (jnp.arange(raw.u.shape[0] - 1) + 1) < raw.num_points
+    return cross & pair[:, None], partner
+
+
+_crossings = eqx.filter_jit(_branch_crossings)
 
 
 @eqx.filter_jit
