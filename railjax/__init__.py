@@ -36,6 +36,8 @@ from .critical import implicit_root as implicit_root
 from .critical import linear_critical_speed as linear_critical_speed
 from .critical import nonlinear_critical_speed as nonlinear_critical_speed
 from .critical import stability_map as stability_map
+from .periodic import Collocation as Collocation
+from .periodic import CollocationProblem as CollocationProblem
 from .periodic import Cycle as Cycle
 from .periodic import CycleBranch as CycleBranch
 from .periodic import CycleFoldCurve as CycleFoldCurve

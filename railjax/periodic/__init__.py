@@ -1,5 +1,9 @@
-"""Periodic orbits: integration (`Flow`), Poincare sections, shooting, `find_cycle`."""
+"""Periodic orbits: integration (`Flow`), Poincare sections, shooting, collocation,
+`find_cycle`."""
 
+from ._collocation import Collocation as Collocation
+from ._collocation import CollocationProblem as CollocationProblem
+from ._collocation import radau_tableau as radau_tableau
 from ._cycle import Cycle as Cycle
 from ._cycle import find_cycle as find_cycle
 from ._cycle_branch import CycleBranch as CycleBranch

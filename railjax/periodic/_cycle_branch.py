@@ -47,6 +47,7 @@ from ..continuation._newton import newton as _newton
 from ..continuation._palc import PALC
 from ..continuation._problem import EquilibriumProblem, StableLens, check_lens
 from ..continuation._stepsize import NewtonCountStepSize
+from ._collocation import Collocation, CollocationProblem, collocation_guess, radau_tableau
 from ._cycle import Cycle
 from ._flow import Flow
 from ._section import PoincareSection
@@ -90,7 +91,8 @@ class CycleBranch(eqx.Module):
     multipliers outside the unit circle), `special_points` (a tuple of `CycleSpecialPoint`),
     `result`, and the objects it was computed with (`section`, `flow`, and
     `jacobian_sparsity`: the `JacobianSparsity` of the corrector's Jacobians, `None` where
-    they came from `jax.jacfwd` through the solve).
+    they came from `jax.jacfwd` through the solve; `scheme`: the `Collocation` of a branch
+    by collocation, `None` for shooting).
     """
 
     p: Array
@@ -108,6 +110,7 @@ class CycleBranch(eqx.Module):
     section: PoincareSection
     flow: Flow
     jacobian_sparsity: JacobianSparsity | None = eqx.field(default=None, static=True)
+    scheme: Collocation | None = None
 
     def fold_points(self):
         return [s for s in self.special_points if s.kind == "fold"]
@@ -120,9 +123,9 @@ _transversality_jit = kernel(hopf_transversality, name="hopf_transversality")
 
 
 def _hopf_start(f, hopf: SpecialPoint, params, where, p_span, amplitude):
-    """Predicted first cycle `(s0, T0, p_guess, section, direction, tangent, amplitude)`
+    """Predicted first cycle `(s0, T0, p_guess, section, direction, tangent, amplitude, q)`
     from a Hopf point; `amplitude` is the nominal one, `s0 = u* + amplitude Re(q)` with
-    `|q| = 1`."""
+    `|q| = 1`: the orbit `u* + amplitude Re(q exp(i omega t))`."""
     if hopf.kind != "hopf":
         raise ValueError(f"continue_cycles needs a Hopf point or a Cycle, got a {hopf.kind!r}")
     u_star = np.asarray(hopf.y, dtype=float)
@@ -166,14 +169,14 @@ def _hopf_start(f, hopf: SpecialPoint, params, where, p_span, amplitude):
     # At the Hopf point the cycle family is vertical in p: its tangent is the amplitude
     # direction in s, with no change in T or p to first order.
     tangent = np.concatenate([2.0 * q.real, np.zeros((2,))])
-    return s0, 2 * np.pi / omega, p_guess, section, int(side), tangent, 2.0 * z
+    return s0, 2 * np.pi / omega, p_guess, section, int(side), tangent, 2.0 * z, q
 
 
 # -- locating period doubling / Neimark-Sacker by a secant on the critical multiplier -------
 
 
 @eqx.filter_jit
-def _correct_fixed_p(problem: CycleProblem, u0, p, newton, max_steps: int):
+def _correct_fixed_p(problem: CycleProblem | CollocationProblem, u0, p, newton, max_steps: int):
     m = u0.shape[0]
 
     def value_and_jac(u):  # the problem's Jacobian (at its `jacobian_flow`, if any)
@@ -183,7 +186,10 @@ def _correct_fixed_p(problem: CycleProblem, u0, p, newton, max_steps: int):
     sol = _newton(lambda u: problem.residual(u, p), u0, rtol=newton.rtol, atol=newton.atol,
                   max_steps=max_steps, value_and_jac=value_and_jac, max_growth=10.0)
     # The Jacobian of the last iteration, one converged Newton step from the root.
-    mu = jnp.linalg.eigvals(monodromy_from_jacobian(sol.jac))
+    if isinstance(problem, CollocationProblem):
+        mu = jnp.linalg.eigvals(problem.monodromy(sol.value, p))
+    else:
+        mu = jnp.linalg.eigvals(monodromy_from_jacobian(sol.jac))
     ok = sol.converged & jnp.all(jnp.isfinite(sol.value))
     return sol.value, mu, ok
 
@@ -321,9 +327,52 @@ def jacobian_flow_for(jacobian_flow, flow: Flow, n: int) -> Flow | None:
     return jacobian_flow
 
 
-def _fill_amplitudes(problem: CycleProblem, raw: RawBranch, k: int) -> RawBranch:
+def method_for(method):
+    """The discretisation of `continue_cycles(method=...)`: `None` for single shooting
+    ("shooting"), a `Collocation` for "collocation" (its defaults) or as given."""
+    if isinstance(method, Collocation):
+        return method
+    if method == "shooting":
+        return None
+    if method == "collocation":
+        return Collocation()
+    raise ValueError('method must be "shooting", "collocation" or a Collocation, got '
+                     f"{method!r}")
+
+
+def _collocation_start(f, start, params, where, scheme, s0, t0, q, amplitude):
+    """The collocation unknowns of the first cycle, and its tangent (Hopf start) or None:
+    from the Hopf prediction `u* + amplitude Re(q exp(2 pi i tau))`, or by integrating the
+    start `Cycle` over one period with its own flow."""
+    n = int(np.shape(s0)[0])
+    if isinstance(start, Cycle):
+        c, _ = radau_tableau(scheme.degree)
+        tau = ((np.arange(scheme.intervals)[:, None] + c[None, :]) / scheme.intervals)
+        ts = np.concatenate([[0.0], float(t0) * tau.reshape(-1)])
+        sol = start.flow.trajectory(f, jnp.asarray(s0), params, jnp.asarray(ts))
+        ys = np.array(sol.ys)[1:]
+        if not np.all(np.isfinite(ys)):
+            raise ValueError("could not integrate the start cycle over its period for the "
+                             "collocation mesh (its flow failed)")
+        ys[-1] = np.asarray(s0)  # the period's end is the start, on the section
+        return collocation_guess(lambda _: ys, t0, scheme), None
+    y_eq = np.asarray(start.y, dtype=float)
+
+    def wave(tau):
+        return np.real(q[None, :] * np.exp(2j * np.pi * np.asarray(tau))[:, None])
+
+    u0 = collocation_guess(lambda tau: y_eq[None, :] + amplitude * wave(tau), t0, scheme)
+    direction = collocation_guess(wave, 0.0, scheme)
+    tangent = np.concatenate([direction, [0.0]])
+    assert tangent.shape[0] == scheme.intervals * scheme.degree * n + 2
+    return u0, tangent
+
+
+def _fill_amplitudes(problem: CycleProblem | CollocationProblem, raw: RawBranch, k: int) -> RawBranch:
     """Integrate again, with the flow's own step budget, the orbits whose amplitude the
     run's capped integration (`AMPLITUDE_MAX_STEPS`) could not give."""
+    if isinstance(problem, CollocationProblem):
+        return raw
     amp = np.array(raw.observed["amplitude"][:k])
     redo = np.flatnonzero(~np.all(np.isfinite(amp), axis=1))
     if redo.size == 0:
@@ -461,7 +510,7 @@ _CYCLE_EVENTS = ("fold", "branch_point", "period_doubling", "neimark_sacker")
 LOCATE_TIMES: collections.deque = collections.deque(maxlen=1000)
 
 
-def _bracketed(raw, i, kind, test_value, n):
+def _bracketed(problem, raw, i, kind, test_value):
     """A special point detected between branch points `i` and `i + 1` and not located: its
     point interpolated linearly in the test function, `RESULTS.not_requested`."""
     a, b = test_value(i), test_value(i + 1)
@@ -473,7 +522,8 @@ def _bracketed(raw, i, kind, test_value, n):
         mult = (_pd_test if kind == "period_doubling" else _ns_test)(mu)[1]
     else:
         mult = _critical_multiplier(mu)
-    return CycleSpecialPoint(kind, float(p), u[:n], float(u[n]), i, mult, False,
+    y0, period = problem.cycle_point(u)
+    return CycleSpecialPoint(kind, float(p), np.asarray(y0), float(period), i, mult, False,
                              abs(float(raw.p[i + 1]) - float(raw.p[i])),
                              result=RESULTS.not_requested)
 
@@ -496,11 +546,11 @@ def _locate_which(locate, tau_p, p, k):
     return {(i, kind) for i in range(k - 1) for kind in locate}
 
 
-def _finalize(problem: CycleProblem, alg: PALC, raw: RawBranch, events, locate_newton, p_span,
+def _finalize(problem: CycleProblem | CollocationProblem, alg: PALC, raw: RawBranch, events, locate_newton, p_span,
               max_steps, fold_locator=None, locate="all"):
     raw = jax.tree_util.tree_map(np.asarray, raw)  # host side: no eager jax ops to compile
     k = int(raw.num_points)
-    n = raw.u.shape[1] - 1
+    n = problem.num_states if isinstance(problem, CollocationProblem) else raw.u.shape[1] - 1
     mu = raw.observed["multipliers"][:k]
     n_unst = np.array([int(np.sum(np.abs(_nontrivial(m)) > 1.0)) for m in mu], dtype=int)
     special = []
@@ -519,7 +569,7 @@ def _finalize(problem: CycleProblem, alg: PALC, raw: RawBranch, events, locate_n
                  and _changes_sign(tests[kind](i), tests[kind](i + 1))]
         for kind in found:
             if wanted is not None and (i, kind) not in wanted:
-                special.append(_bracketed(raw, i, kind, tests[kind], n))
+                special.append(_bracketed(problem, raw, i, kind, tests[kind]))
                 continue
             t0 = time.perf_counter()
             sp = _locate_one(problem, alg, raw, i, kind, locate_newton, n, p_span, max_steps,
@@ -634,7 +684,8 @@ def _locate_fold_secant(problem, alg, raw, i, n, p_span, max_steps, strategy,
         v = np.asarray(st.tau)[:-1]  # at the fold the tangent is the null vector of G_u
     else:  # the left null vector of G_u, as Moore's system has it
         v = np.linalg.svd(np.asarray(st.jac)[:, :-1])[0][:, -1]
-    return CycleSpecialPoint(kind, float(st.p), u[:n], float(u[n]), i,
+    y0, period = problem.cycle_point(u)
+    return CycleSpecialPoint(kind, float(st.p), np.asarray(y0), float(period), i,
                              _critical_multiplier(np.asarray(st.observed["multipliers"])),
                              bool(ok), float(precision), v / np.linalg.norm(v))
 
@@ -666,7 +717,8 @@ def _locate_multiplier_secant(problem, alg, raw, i, kind, test, n, p_span, max_s
         return None
     u = np.asarray(st.u)
     _, mult = test(np.asarray(st.observed["multipliers"]))
-    return CycleSpecialPoint(kind, float(st.p), u[:n], float(u[n]), i, mult, bool(ok),
+    y0, period = problem.cycle_point(u)
+    return CycleSpecialPoint(kind, float(st.p), np.asarray(y0), float(period), i, mult, bool(ok),
                              float(precision))
 
 
@@ -694,7 +746,8 @@ def _locate_one(problem, alg, raw, i, kind, newton, n, p_span, max_steps,
         mult = np.asarray(at.observed["multipliers"]) if bool(at.accepted) else np.full(
             n, complex("nan"))
         crit = _critical_multiplier(mult)
-        return CycleSpecialPoint(kind, float(loc.p), u[:n], float(u[n]), i, crit,
+        y0, period = problem.cycle_point(u)
+        return CycleSpecialPoint(kind, float(loc.p), np.asarray(y0), float(period), i, crit,
                                  bool(loc.converged), float(loc.precision),
                                  np.asarray(loc.extra))
     test = _pd_test if kind == "period_doubling" else _ns_test
@@ -706,7 +759,8 @@ def _locate_one(problem, alg, raw, i, kind, newton, n, p_span, max_steps,
         return None
     p_c, u_c, mult, ok, step = out
     u_c = np.asarray(u_c)
-    return CycleSpecialPoint(kind, float(p_c), u_c[:n], float(u_c[n]), i, mult, bool(ok),
+    y0, period = problem.cycle_point(u_c)
+    return CycleSpecialPoint(kind, float(p_c), np.asarray(y0), float(period), i, mult, bool(ok),
                              float(step))
 
 
@@ -732,6 +786,7 @@ def continue_cycles(
     fold_locator="auto",
     jacobian_flow="auto",
     jacobian_sparsity="auto",
+    method="shooting",
     callback=None,
     progress: bool = False,
     checkpoint=None,
@@ -793,6 +848,16 @@ def continue_cycles(
       when their `num_colors + 1` linearisations per stage are fewer than half the dense
       path's `n + 2`; else `jax.jacfwd` through the solve), `None` (always `jacfwd`) or a
       `JacobianSparsity`.
+    - `method`: the discretisation of the cycles: "shooting" (default: single shooting on
+      the section with `flow`, Schupp's method) or "collocation" (`Collocation()`: Radau
+      IIA collocation on a fixed mesh of 16 intervals of degree 6, `CollocationProblem`),
+      or a `Collocation(intervals, degree)`. Collocation costs no integration and does not
+      care how stiff the problem is, but its dense linear algebra grows as `(N m n)^3`:
+      the choice for small stiff problems (on the exact stiff problem, 3 states, it is
+      many times faster than shooting with an implicit flow, with the fast multiplier at
+      round-off); its accuracy is the mesh's (order `2 m - 1`), not `flow`'s, and
+      `jacobian_flow` / `jacobian_sparsity` do not apply. `flow` still integrates a start
+      `Cycle` onto the mesh, and is the branch's `flow`.
     - `callback`, `progress`, `checkpoint`: as in `continue_equilibria` (a checkpointed run
       resumes where it stopped).
     - `throw`: raise `RuntimeError` if the run ended abnormally (minimum step, NaN) instead
@@ -821,6 +886,7 @@ def continue_cycles(
     if not isinstance(start, (Cycle, SpecialPoint)):
         raise ValueError(f"start must be a Cycle or a Hopf SpecialPoint, got {type(start)}")
     user_algorithm = algorithm
+    scheme = method_for(method)
     n_states = int(np.shape(start.y0 if isinstance(start, Cycle) else start.y)[0])
     fold_locator = fold_locator_for(fold_locator, n_states)
     jacobian_flow = jacobian_flow_for(jacobian_flow, flow, n_states)
@@ -845,11 +911,11 @@ def continue_cycles(
             p0 = float(where(params))
             side = 1 if direction is None else direction
             amp0 = float(np.max(np.asarray(start.amplitude)))
-            nominal, tangent = amp0, None
+            nominal, tangent, q = amp0, None, None
             if not (p_span[0] <= p0 <= p_span[1]):
                 raise ValueError(f"the start parameter {p0} lies outside p_span {tuple(p_span)}")
         else:
-            s0, t0, p0, hop_section, side, tangent, nominal = _hopf_start(
+            s0, t0, p0, hop_section, side, tangent, nominal, q = _hopf_start(
                 f, start, params, where, p_span, amplitude)
             sec = hop_section if section is None else section
             side = side if direction is None else direction
@@ -858,16 +924,27 @@ def continue_cycles(
         u0 = jnp.asarray(np.concatenate([np.asarray(s0, dtype=float),
                                          np.asarray(t0, dtype=float).reshape(1)]))
         par = eqx.tree_at(where, params, jnp.asarray(np.float64(p0)))
-        problem = CycleProblem(f, par, StableLens(where), sec, flow,
-                               jacobian_flow=jacobian_flow,
-                               jacobian_sparsity=sparsity(s0, p0))
+        # The arclength's state part sums over the unknowns: `N m` points of the orbit for
+        # collocation against one for shooting, so its default scale grows by sqrt(N m).
+        points = 1.0
+        if scheme is None:
+            problem = CycleProblem(f, par, StableLens(where), sec, flow,
+                                   jacobian_flow=jacobian_flow,
+                                   jacobian_sparsity=sparsity(s0, p0))
+        else:
+            problem = CollocationProblem(f, par, StableLens(where), sec, n_states, scheme)
+            u_coll, tangent = _collocation_start(f, start, par, where, scheme, s0, t0, q,
+                                                 nominal)
+            u0 = jnp.asarray(u_coll)
+            points = float(scheme.intervals * scheme.degree)
         alg = user_algorithm
         if alg is None:
             tol = corrector_tolerance(n_states)
             alg = PALC(
                 corrector=optx.Newton(rtol=tol, atol=tol),
                 stepsize=NewtonCountStepSize(ds=ds, ds_min=1e-6 * ds, ds_max=ds_max),
-                u_scale=u_scale if u_scale is not None else 10.0 * max(amp0, 1e-12),
+                u_scale=u_scale if u_scale is not None
+                else 10.0 * max(amp0, 1e-12) * np.sqrt(points),
                 p_scale=p_scale if p_scale is not None else float(p_span[1] - p_span[0]) / 10,
             )
         raw = run_continuation(problem, alg, u0, jnp.asarray(np.float64(p0)), p_span=p_span,
@@ -892,17 +969,20 @@ def continue_cycles(
         )
     raw = _fill_amplitudes(problem, raw, k)
     amp = np.asarray(raw.observed["amplitude"][:k])
-    n = u0.shape[0] - 1
     if np.all(np.max(amp, axis=1) < 1e-9):
         raise ValueError("the branch collapsed onto the equilibrium (zero amplitude)")
     n_unst, special = _finalize(problem, algorithm, raw, tuple(events),
                                 optx.Newton(rtol=1e-11, atol=1e-11), jnp.asarray(p_span),
                                 max_steps, fold_locator, locate)
     raise_if(throw, raw.result, "continue_cycles: the run ended abnormally", ok=_STOPPED_OK)
+    if scheme is None:
+        y0s = raw.u[:k, :-1]
+    else:
+        y0s = raw.u[:k, :-1].reshape((k,) + problem.shape)[:, -1, -1]
     return CycleBranch(
         p=raw.p[:k],
-        period=raw.u[:k, n],
-        y0=raw.u[:k, :n],
+        period=raw.u[:k, -1],
+        y0=y0s,
         amplitude=raw.observed["amplitude"][:k],
         multipliers=raw.observed["multipliers"][:k],
         stable=jnp.asarray(n_unst == 0),
@@ -914,6 +994,7 @@ def continue_cycles(
         special_points=special,
         section=section,
         flow=flow,
-        jacobian_sparsity=problem.jacobian_sparsity,
+        jacobian_sparsity=getattr(problem, "jacobian_sparsity", None),
+        scheme=scheme,
     )
 

@@ -182,6 +182,10 @@ class CycleProblem(AbstractContinuationProblem):
             res = self.residual(u, p)
         return res, jac
 
+    def cycle_point(self, u):
+        """`(y0, T)`: the orbit's point on the section and its period."""
+        return u[:-1], u[-1]
+
     def corrector_jacobian(self) -> Chord:
         """PALC's default Jacobian rule on this problem (see `PALC`'s `jacobian_rule`)."""
         return Chord()
