@@ -368,7 +368,8 @@ def _collocation_start(f, start, params, where, scheme, s0, t0, q, amplitude):
     return u0, tangent
 
 
-def _fill_amplitudes(problem: CycleProblem | CollocationProblem, raw: RawBranch, k: int) -> RawBranch:
+def _fill_amplitudes(problem: CycleProblem | CollocationProblem, raw: RawBranch,
+                     k: int) -> RawBranch:
     """Integrate again, with the flow's own step budget, the orbits whose amplitude the
     run's capped integration (`AMPLITUDE_MAX_STEPS`) could not give."""
     if isinstance(problem, CollocationProblem):
@@ -546,8 +547,8 @@ def _locate_which(locate, tau_p, p, k):
     return {(i, kind) for i in range(k - 1) for kind in locate}
 
 
-def _finalize(problem: CycleProblem | CollocationProblem, alg: PALC, raw: RawBranch, events, locate_newton, p_span,
-              max_steps, fold_locator=None, locate="all"):
+def _finalize(problem: CycleProblem | CollocationProblem, alg: PALC, raw: RawBranch, events,
+              locate_newton, p_span, max_steps, fold_locator=None, locate="all"):
     raw = jax.tree_util.tree_map(np.asarray, raw)  # host side: no eager jax ops to compile
     k = int(raw.num_points)
     n = problem.num_states if isinstance(problem, CollocationProblem) else raw.u.shape[1] - 1
