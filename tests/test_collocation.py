@@ -246,9 +246,8 @@ def test_roessler_period_doubling_matches_shooting():
 
 def test_collocation_bad_input():
     params = subcritical_params(-0.5)
-    h = _hopf(hopf_cartesian, 2, params)
     with pytest.raises(ValueError, match="method must be"):
-        rj.continue_cycles(hopf_cartesian, h, params, mu_lens, p_span=(-1.2, 0.0),
+        rj.continue_cycles(hopf_cartesian, None, params, mu_lens, p_span=(-1.2, 0.0),
                            method="multiple-shooting")
     with pytest.raises(ValueError, match="intervals"):
         rj.Collocation(intervals=1)

@@ -68,20 +68,32 @@ def targets(results):
     probs = results["problems"]
     st = probs.get("stiff", {}).get("runs", {})
     if st:
-        rj = st.get("railjax", {})
-        others = {k: v for k, v in st.items() if k != "railjax" and "skipped" not in v}
-        for k in ("mult_err", "fast_mult_err"):
-            mine = rj.get(k)
-            best = min((v.get(k) for v in others.values() if v.get(k) is not None),
-                       default=None)
-            ok = mine is not None and (best is None or mine <= best)
-            out.append(f"- stiff problem, {k.replace('_', ' ')}: railjax {fmt(mine)}, best "
-                       f"peer {fmt(best)} -> {'MET' if ok else 'NOT MET'}")
+        others = {k: v for k, v in st.items()
+                  if not k.startswith("railjax") and "skipped" not in v}
+        for key, label in (("railjax", "railjax"), ("railjax-coll", "railjax (collocation)")):
+            rj = st.get(key, {})
+            if not rj or "skipped" in rj:
+                continue
+            for k in ("mult_err", "fast_mult_err"):
+                mine = rj.get(k)
+                best = min((v.get(k) for v in others.values() if v.get(k) is not None),
+                           default=None)
+                ok = mine is not None and (best is None or mine <= best)
+                out.append(f"- stiff problem, {k.replace('_', ' ')}: {label} {fmt(mine)}, "
+                           f"best peer {fmt(best)} -> {'MET' if ok else 'NOT MET'}")
+        co, au = st.get("railjax-coll", {}), st.get("auto", {})
+        r = _ratio(co.get("warm_median_s"), au.get("warm_median_s"))
+        if r is not None:
+            out.append(f"- stiff: railjax (collocation) warm / AUTO-07p warm = {r:.2f} "
+                       f"(target <= 3, issue 13) -> {'MET' if r <= 3 else 'NOT MET'}")
     for name in ("hopf", "stiff"):
-        rj = probs.get(name, {}).get("runs", {}).get("railjax", {})
-        e = rj.get("fold_err")
-        out.append(f"- {name}: railjax fold of cycles within 1e-8: {fmt(e)} -> "
-                   f"{'MET' if e is not None and e < 1e-8 else 'NOT MET'}")
+        for key, label in (("railjax", "railjax"), ("railjax-coll", "railjax (collocation)")):
+            rj = probs.get(name, {}).get("runs", {}).get(key, {})
+            if key != "railjax" and (not rj or "skipped" in rj):
+                continue
+            e = rj.get("fold_err")
+            out.append(f"- {name}: {label} fold of cycles within 1e-8: {fmt(e)} -> "
+                       f"{'MET' if e is not None and e < 1e-8 else 'NOT MET'}")
     for name, entry in probs.items():
         runs = entry["runs"]
         rj = runs.get("railjax", {})

@@ -1,7 +1,7 @@
 """Benchmarks against the peers, side by side in one run (issue 8).
 
     python benchmarks/compare/run.py [--repeats 3] [--problems hopf,stiff,w1]
-                                     [--tools railjax,auto,jaxcont,scipy] [--no-studies]
+                                     [--tools railjax,railjax-coll,auto,jaxcont,scipy] [--no-studies]
                                      [--reuse-monodromy]
 
 Runs railjax, AUTO-07p (bifpy), jaxcont and a hand-rolled scipy baseline on the same three
@@ -44,13 +44,14 @@ import studies  # noqa: E402
 import tool_auto  # noqa: E402
 import tool_jaxcont  # noqa: E402
 import tool_railjax  # noqa: E402
+import tool_railjax_coll  # noqa: E402
 import tool_scipy  # noqa: E402
 
 RESULTS = HERE.parent / "results"
 # Warm repeats per tool: the compiled tools are cheap to repeat; jaxcont re-traces its
 # periodic problem on every call, and the scipy baseline has nothing to compile (its first
 # call is its warm time), so both are repeated less to keep the whole run under 20 minutes.
-REPEATS = {"railjax": 3, "auto": 3, "jaxcont": 1, "scipy": 0}
+REPEATS = {"railjax": 3, "railjax-coll": 3, "auto": 3, "jaxcont": 1, "scipy": 0}
 
 
 def _log(msg):
@@ -158,6 +159,7 @@ def _jaxcont_seed(problem):
 
 TOOLS = {
     "railjax": (tool_railjax, lambda pr: (lambda: tool_railjax.pipeline(pr))),
+    "railjax-coll": (tool_railjax_coll, lambda pr: (lambda: tool_railjax_coll.pipeline(pr))),
     "auto": (tool_auto, lambda pr: (lambda: (tool_auto.pipeline(pr), None))),
     "jaxcont": (tool_jaxcont, lambda pr: (lambda: (tool_jaxcont.pipeline(
         pr, _jaxcont_seed(pr)), None))),
@@ -169,7 +171,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=None, help="warm repeats for every tool")
     ap.add_argument("--problems", default="hopf,stiff,w1")
-    ap.add_argument("--tools", default="railjax,auto,jaxcont,scipy")
+    ap.add_argument("--tools", default="railjax,railjax-coll,auto,jaxcont,scipy")
     ap.add_argument("--no-studies", action="store_true")
     ap.add_argument("--reuse-monodromy", action="store_true",
                     help="quote benchmarks/results/monodromy_accuracy.json without rerunning")
@@ -202,6 +204,9 @@ def main(argv=None):
                 entry["runs"][key] = {"skipped": t["info"]}
                 continue
             mod, make = TOOLS[key]
+            if pr.name not in getattr(mod, "PROBLEMS", (pr.name,)):
+                entry["runs"][key] = {"skipped": f"not run on {pr.name}"}
+                continue
             reps = args.repeats if args.repeats is not None else REPEATS[key]
             _log(f"  {mod.NAME}: first call + {reps} warm")
             timed = common.timed_runs(make(pr), reps)
@@ -213,8 +218,8 @@ def main(argv=None):
                 rec["failures"] = [timed.error.splitlines()[0]]
             else:
                 run, extra = timed.run
-                if key == "railjax":
-                    run = tool_railjax.postprocess(pr, run, extra)
+                if key in ("railjax", "railjax-coll"):
+                    run = mod.postprocess(pr, run, extra)
                 raw[key] = run
                 if timed.error:
                     rec["warm_error"] = timed.error.splitlines()[0]

@@ -41,7 +41,7 @@ def settings(problem):
     return dict(eq=dict(ds=0.07, ds_max=0.1), cyc=dict(max_steps=80))
 
 
-def pipeline(problem, tight=False):
+def pipeline(problem, tight=False, method="shooting"):
     s = settings(problem)
     params = eqx.tree_at(problem.lens, problem.params, jnp.asarray(problem.p_start))
     br = rj.continue_equilibria(problem.jax_field, jnp.asarray(problem.y_eq), params,
@@ -55,7 +55,7 @@ def pipeline(problem, tight=False):
     run.hopf_p = float(h.p)
     cb = rj.continue_cycles(problem.jax_field, h, params, problem.lens,
                             p_span=problem.p_cyc_span, flow=flow_for(problem, tight),
-                            **s["cyc"])
+                            method=method, **s["cyc"])
     k = int(cb.num_points)
     p, per = np.asarray(cb.p), np.asarray(cb.period)
     amp, mult = np.asarray(cb.amplitude[:, 0]), np.asarray(cb.multipliers)

@@ -875,6 +875,7 @@ def continue_cycles(
     if p_span.shape != (2,) or p_span[0] >= p_span[1]:
         raise ValueError(f"p_span must be (p_min, p_max) with p_min < p_max, got {p_span}")
     check_lens(params, where)
+    scheme = method_for(method)
     if not (isinstance(locate, str) and locate in ("all", "lowest_fold")) and not (
             isinstance(locate, tuple) and all(k in _CYCLE_EVENTS for k in locate)):
         raise ValueError(f'locate must be "all", "lowest_fold" or a tuple of kinds from '
@@ -887,7 +888,6 @@ def continue_cycles(
     if not isinstance(start, (Cycle, SpecialPoint)):
         raise ValueError(f"start must be a Cycle or a Hopf SpecialPoint, got {type(start)}")
     user_algorithm = algorithm
-    scheme = method_for(method)
     n_states = int(np.shape(start.y0 if isinstance(start, Cycle) else start.y)[0])
     fold_locator = fold_locator_for(fold_locator, n_states)
     jacobian_flow = jacobian_flow_for(jacobian_flow, flow, n_states)
