@@ -1,8 +1,8 @@
 """Benchmarks against the peers, side by side in one run (issue 8).
 
     python benchmarks/compare/run.py [--repeats 3] [--problems hopf,stiff,w1]
-                                     [--tools railjax,railjax-coll,auto,jaxcont,scipy] [--no-studies]
-                                     [--reuse-monodromy]
+                                     [--tools railjax,railjax-coll,auto,jaxcont,scipy]
+                                     [--no-studies] [--reuse-monodromy]
 
 Runs railjax, AUTO-07p (bifpy), jaxcont and a hand-rolled scipy baseline on the same three
 problems in this one process, then the monodromy-accuracy and vmap-scaling studies, and
