@@ -29,7 +29,15 @@ from ._npz import write_npz
 from ._results import RESULTS
 from .continuation import Codim2Point, EquilibriumBranch, HopfCurve, SpecialPoint, SpecialPoints
 from .critical import CriticalSpeeds, FoldGuess, HopfGuess, StabilityMap
-from .periodic import Cycle, CycleBranch, CycleFoldCurve, CycleSpecialPoint, Flow, PoincareSection
+from .periodic import (
+    Collocation,
+    Cycle,
+    CycleBranch,
+    CycleFoldCurve,
+    CycleSpecialPoint,
+    Flow,
+    PoincareSection,
+)
 from .sweeps import SweepResult
 
 FORMAT_NAME = "railjax-results"
@@ -42,7 +50,7 @@ def _known_classes() -> dict:
     registry)."""
     classes = [EquilibriumBranch, SpecialPoints, SpecialPoint, Cycle, PoincareSection,
                CycleBranch, CycleSpecialPoint, CriticalSpeeds, HopfGuess, FoldGuess,
-               SweepResult, HopfCurve, CycleFoldCurve, Codim2Point, StabilityMap]
+               SweepResult, HopfCurve, CycleFoldCurve, Codim2Point, StabilityMap, Collocation]
     return {c.__name__: c for c in classes}
 
 

@@ -164,7 +164,7 @@ def _check_exact_branch(cb, exact, slow_key, rtol_mult=1e-9):
     assert inside > 20
 
 
-def test_stiff_branch_from_hopf_through_fold():
+def test_stiff_branch_from_hopf_through_fold(tmp_path):
     params = subcritical_params(-0.5)
     h = _hopf(stiff_hopf_field, 3, params)
     cb = rj.continue_cycles(stiff_hopf_field, h, params, mu_lens, p_span=(-1.2, 0.0),
@@ -178,6 +178,10 @@ def test_stiff_branch_from_hopf_through_fold():
     assert fold.converged and abs(fold.p + 1.0) < 1e-10
     assert abs(fold.period - 2 * np.pi / 1.1) < 1e-10
     assert abs(np.linalg.norm(fold.y0[:2]) - 1.0) < 1e-8
+    # The branch saves and loads with its scheme.
+    back = rj.io.load(rj.io.save(cb, tmp_path / "coll.npz"))
+    assert back.scheme == cb.scheme
+    np.testing.assert_array_equal(np.asarray(back.multipliers), np.asarray(cb.multipliers))
 
 
 @pytest.mark.parametrize("fold_locator", ["newton", "secant"])
