@@ -99,3 +99,28 @@ def test_bratu_fold_n50():
     # After the fold the branch returns to small lambda on the upper (unstable) branch.
     assert br.result == rj.RESULTS.reached_p_min
     assert np.all(br.stable[: folds[0].index]) and not np.any(br.stable[folds[0].index + 2:])
+
+
+def test_point_tangent_and_bordered_determinant_from_one_factorisation():
+    # `PALC._point` takes both from the LU of [G_z; (W tau_old)^T] (matrix determinant
+    # lemma): against a direct solve and numpy's determinant of [G_z; (W tau)^T].
+    rng = np.random.default_rng(0)
+
+    class _Problem:
+        def observe(self, u, p, jac_u):
+            return {}
+
+    for m in (1, 3, 10, 40):
+        jac = rng.standard_normal((m, m + 1))
+        w = rng.uniform(0.5, 2.0, m + 1)
+        tau_old = rng.standard_normal(m + 1)
+        tau, _, tests = rj.PALC()._point(_Problem(), None, None, jnp.asarray(jac),
+                                         jnp.asarray(tau_old), jnp.asarray(w))
+        a = np.vstack([jac, w * tau_old])
+        t = np.linalg.solve(a, np.eye(m + 1)[m])
+        np.testing.assert_allclose(np.asarray(tau), t / np.sqrt(np.sum(w * t * t)),
+                                   rtol=1e-12, atol=1e-14)
+        sign, logdet = np.linalg.slogdet(np.vstack([jac, w * np.asarray(tau)]))
+        assert abs(float(tests[1]) - sign * np.exp(logdet / (m + 1))) < 1e-12 * np.exp(
+            logdet / (m + 1))
+        assert float(tests[0]) == float(tau[-1])

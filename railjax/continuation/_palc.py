@@ -53,13 +53,6 @@ class ContinuationState(eqx.Module):
     result: RESULTS
 
 
-def _bordered_det(jac, tau_w):
-    # Sign-preserving, scale-free determinant of [G_z; tau^T]: its sign flips at a simple
-    # branch point and not at a regular fold.
-    sign, logabs = jnp.linalg.slogdet(jnp.concatenate([jac, tau_w[None, :]], axis=0))
-    return sign * jnp.exp(logabs / jac.shape[1])
-
-
 class PALC(eqx.Module):
     """Pseudo-arclength continuation with a Newton corrector.
 
@@ -154,9 +147,28 @@ class PALC(eqx.Module):
         return t / jnp.sqrt(jnp.sum(w * t * t))
 
     def _point(self, problem, u, p, jac, tau_old, w):
-        tau = self.tangent(jac, tau_old, w)
+        # One factorisation gives the tangent and the bordered determinant: with
+        # `A = [G_z; (W tau_old)^T]` and `t = A^{-1} e_m`, `[G_z; (W tau)^T]` is `A` plus
+        # `e_m (W tau - W tau_old)^T`, so by the matrix determinant lemma its determinant is
+        # `det(A) (1 + (W tau - W tau_old) . t) = det(A) |t|_W` (as `(W tau_old) . t = 1`
+        # and `tau = t / |t|_W`). For a collocation problem the factorisation is most of
+        # the point's cost.
+        m = jac.shape[0]
+        a = jnp.concatenate([jac, (w * tau_old)[None, :]], axis=0)
+        lu, piv = jax.scipy.linalg.lu_factor(a)
+        rhs = jnp.zeros((m + 1,), jac.dtype).at[m].set(1.0)
+        t = jax.scipy.linalg.lu_solve((lu, piv), rhs)
+        norm = jnp.sqrt(jnp.sum(w * t * t))
+        tau = t / norm
+        diag = jnp.diagonal(lu)
+        swaps = jnp.sum(piv != jnp.arange(m + 1, dtype=piv.dtype))
+        sign = jnp.prod(jnp.sign(diag)) * (1.0 - 2.0 * (swaps % 2))
+        logabs = jnp.sum(jnp.log(jnp.abs(diag))) + jnp.log(norm)
+        # Sign-preserving and scale-free: its sign flips at a simple branch point, not at a
+        # regular fold.
+        det = sign * jnp.exp(logabs / jac.shape[1])
         observed = problem.observe(u, p, jac[:, :-1])
-        tests = jnp.stack([tau[-1], _bordered_det(jac, w * tau)])
+        tests = jnp.stack([tau[-1], det])
         return tau, observed, tests
 
     # -- protocol ---------------------------------------------------------------------------
