@@ -43,6 +43,11 @@ class RESULTS(eqx.Enumeration):
     integration_failed = "An integration failed (max_steps of the Flow exceeded, or blow-up)."
     period_ran_away = "The period ran to a bound of its allowed interval."
     wrong_direction = "The orbit crosses the section against its `direction`."
+    noise_floor = (
+        "The corrector stalled where the shooting residual's integration noise moves the Newton "
+        "step by more than the corrector's tolerance: the branch cannot be followed further "
+        "with this flow (a tighter `flow` rtol lowers the noise, at more steps per period)."
+    )
 
 
 _STOPPED_OK = (

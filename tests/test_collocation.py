@@ -257,3 +257,53 @@ def test_collocation_bad_input():
         rj.Collocation(intervals=1)
     with pytest.raises(ValueError, match="degree"):
         rj.Collocation(degree=0)
+
+
+# -- the noise watch of shooting runs (a collocation residual has no integration noise) -----
+
+
+class _NoisyLinear(eqx.Module):
+    """`G(u, p) = A u - p b + eps sin(1e15 sum u)`: a residual with noise of size `eps`
+    under perturbations of `u` at 1e-14, as an adaptive integration has."""
+
+    eps: float
+
+    def residual(self, u, p):
+        a = jnp.asarray([[2.0, 1.0], [0.0, 3.0]])
+        return a @ u - p * jnp.asarray([1.0, 1.0]) + self.eps * jnp.sin(1e15 * jnp.sum(u))
+
+
+class _State(eqx.Module):
+    u: jax.Array
+    p: jax.Array
+    jac: jax.Array
+    tau: jax.Array
+    ds: jax.Array
+    accepted: jax.Array
+
+
+@pytest.mark.parametrize("eps", [0.0, 1e-9, 1e-6])
+def test_noise_watch_stops_only_a_noise_stalled_run(eps):
+    from railjax.periodic._cycle_branch import _NoiseWatch
+
+    alg = rj.PALC(corrector=__import__("optimistix").Newton(rtol=1e-8, atol=1e-8))
+    jac = jnp.asarray([[2.0, 1.0, -1.0], [0.0, 3.0, -1.0]])
+    tau = jnp.asarray([1.0, 1.0, 1.0]) / np.sqrt(3.0)
+
+    def state(ok, ds):
+        return _State(jnp.asarray([0.1, 0.2]), jnp.asarray(0.3), jac, tau, jnp.asarray(ds),
+                      jnp.asarray(ok))
+
+    watch = _NoiseWatch(_NoisyLinear(eps), alg, ds_max=1.0)
+    # Accepted steps and a few failures at a long step: no measurement.
+    assert not any(watch(state(ok, 0.5)) for ok in (True, True, False, False, False))
+    assert watch.noise is None
+    stop = [watch(state(False, 1e-3)) for _ in range(5)]
+    # Stalled below ds_max / 64: measured once; |dF| ~ eps against atol = 1e-8.
+    assert watch.noise is not None
+    if eps == 0.0:
+        assert watch.noise < 1e-6 and not any(stop)
+    elif eps == 1e-9:
+        assert 1e-3 < watch.noise < 1.0 / 3.0 and not any(stop)
+    else:
+        assert watch.noise > 10.0 and stop[0] and watch.stopped

@@ -392,6 +392,75 @@ def _fill_amplitudes(problem: CycleProblem | CollocationProblem, raw: RawBranch,
     return eqx.tree_at(lambda r: r.observed, raw, observed)
 
 
+class _NoiseWatch:
+    """A `run_continuation` callback that ends a shooting run stalled by its residual's noise.
+
+    A shooting residual carries the integration's noise (`corrector_tolerance`); where that
+    noise, carried through the bordered Jacobian, moves the Newton step by more than the
+    corrector's tolerance, no step length lets the corrector converge, and the run would
+    spend the rest of its step budget halving and rejecting steps (coach-3d in deep flange
+    contact at 124.7 m/s: residual noise 1-4e-8 against the tolerance 1e-8, 250 s of
+    rejected steps, benchmarks/coach3d_anatomy.py). When at least 3 of the last 5 steps
+    failed and the step is below `ds_max / 64`, the noise is measured at the last accepted
+    point: `F(u + delta) - F(u) - G_u delta` for 4 random `delta` of 1e-14 relative, and
+    the Newton step that the point's bordered Jacobian makes of it; if either exceeds a
+    third of what Newton's test accepts (`|F| < atol`, `|dz| < atol + rtol |z|`), the run
+    stops with `RESULTS.noise_floor`. At most one measurement every 10 steps; it compiles
+    one residual, and only when a stall is suspected.
+    """
+
+    def __init__(self, problem, alg: PALC, ds_max: float, user=None):
+        self.problem, self.alg, self.ds_max, self.user = problem, alg, float(ds_max), user
+        self.recent: collections.deque = collections.deque(maxlen=5)
+        self.last = None
+        self.since = 10
+        self.noise = None  # the measured Newton-step noise (relative to the tolerance)
+        self.stopped = False
+        self._residual = None
+
+    def __call__(self, state) -> bool:
+        if self.user is not None and self.user(state):
+            return True
+        accepted = bool(state.accepted)
+        self.recent.append(accepted)
+        self.since += 1
+        if accepted:
+            self.last = state
+        stalled = (len(self.recent) == 5 and self.recent.count(False) >= 3
+                   and abs(float(state.ds)) < self.ds_max / 64 and self.last is not None
+                   and self.since >= 10)
+        if not stalled:
+            return False
+        self.since = 0
+        self.noise = self.measure(self.last)
+        self.stopped = self.noise > 1.0 / 3.0
+        return self.stopped
+
+    def measure(self, state) -> float:
+        if self._residual is None:
+            self._residual = eqx.filter_jit(lambda pr, u, p: pr.residual(u, p))
+        u, p = jnp.asarray(state.u), jnp.asarray(state.p)
+        f0 = np.asarray(self._residual(self.problem, u, p))
+        jac, tau = np.asarray(state.jac), np.asarray(state.tau)
+        m = u.shape[0]
+        bordered = np.vstack([jac, _weights(self.alg, m) * tau])
+        z = np.concatenate([np.asarray(u), np.asarray(p).reshape(1)])
+        tol = self.alg.corrector.atol + self.alg.corrector.rtol * np.abs(z)
+        atol = self.alg.corrector.atol
+        rng = np.random.default_rng(0)
+        worst = 0.0
+        for _ in range(4):
+            delta = 1e-14 * np.maximum(np.abs(np.asarray(u)), 1.0) * rng.standard_normal(m)
+            # The change beyond the linear response `G_u delta`: the noise.
+            df = (np.asarray(self._residual(self.problem, u + jnp.asarray(delta), p)) - f0
+                  - jac[:, :m] @ delta)
+            dz = np.linalg.solve(bordered, np.concatenate([df, [0.0]]))
+            # Newton's test needs both the step below `atol + rtol |z|` and `|F| < atol`.
+            worst = max(worst, float(np.max(np.abs(dz) / tol)),
+                        float(np.max(np.abs(df))) / atol)
+        return worst
+
+
 def corrector_tolerance(n: int) -> float:
     """The default corrector tolerance (`rtol = atol`) of a cycle branch of `n` states.
 
@@ -948,9 +1017,15 @@ def continue_cycles(
                 else 10.0 * max(amp0, 1e-12) * np.sqrt(points),
                 p_scale=p_scale if p_scale is not None else float(p_span[1] - p_span[0]) / 10,
             )
+        watch = callback
+        if scheme is None:
+            watch = _NoiseWatch(problem, alg, float(alg.stepsize.ds_max)
+                                if hasattr(alg.stepsize, "ds_max") else ds_max, callback)
         raw = run_continuation(problem, alg, u0, jnp.asarray(np.float64(p0)), p_span=p_span,
-                           max_steps=max_steps, direction=side, callback=callback,
-                           progress=progress, tangent=tangent, checkpoint=checkpoint)
+                               max_steps=max_steps, direction=side, callback=watch,
+                               progress=progress, tangent=tangent, checkpoint=checkpoint)
+        if isinstance(watch, _NoiseWatch) and watch.stopped:
+            raw = eqx.tree_at(lambda r: r.result, raw, RESULTS.noise_floor)
         return raw, problem, alg, sec, u0, p0, nominal
 
     raw, problem, algorithm, section, u0, p0, nominal = attempt(amplitude)
