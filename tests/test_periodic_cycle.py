@@ -236,3 +236,14 @@ def test_amplitude_budget_and_its_fallback():
     filled = _fill_amplitudes(problem, raw, 1)
     np.testing.assert_allclose(np.asarray(filled.observed["amplitude"][0]), exact["r"],
                                rtol=1e-9)
+    # An orbit beyond the intermediate budget (4 x the cap) too: the flow's own budget.
+    import railjax.periodic._cycle_branch as cycle_branch
+
+    cap = cycle_branch.AMPLITUDE_MAX_STEPS
+    try:
+        cycle_branch.AMPLITUDE_MAX_STEPS = 2  # 8 steps: far too few for a period
+        filled = _fill_amplitudes(problem, raw, 1)
+    finally:
+        cycle_branch.AMPLITUDE_MAX_STEPS = cap
+    np.testing.assert_allclose(np.asarray(filled.observed["amplitude"][0]), exact["r"],
+                               rtol=1e-9)

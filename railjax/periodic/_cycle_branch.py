@@ -52,7 +52,12 @@ from ._cycle import Cycle
 from ._flow import Flow
 from ._section import PoincareSection
 from ._sensitivity import JacobianSparsity, sparsity_for
-from ._shooting import CycleProblem, monodromy_from_jacobian, orbit_amplitude
+from ._shooting import (
+    AMPLITUDE_MAX_STEPS,
+    CycleProblem,
+    monodromy_from_jacobian,
+    orbit_amplitude,
+)
 
 
 class CycleSpecialPoint(eqx.Module):
@@ -370,23 +375,29 @@ def _collocation_start(f, start, params, where, scheme, s0, t0, q, amplitude):
 
 def _fill_amplitudes(problem: CycleProblem | CollocationProblem, raw: RawBranch,
                      k: int) -> RawBranch:
-    """Integrate again, with the flow's own step budget, the orbits whose amplitude the
-    run's capped integration (`AMPLITUDE_MAX_STEPS`) could not give."""
+    """Integrate again the orbits whose amplitude the run's capped integration
+    (`AMPLITUDE_MAX_STEPS`) could not give: with 4 times that budget, then any still missing
+    with the flow's own. diffrax sizes the dense-output buffers by the budget, so the
+    intermediate one costs a fraction of the full one per orbit (coach-3d in flange contact
+    needs 4400-4700 steps per period, about 50 of its 240 orbits: ~2 s each with the flow's
+    100 000-step buffers)."""
     if isinstance(problem, CollocationProblem):
         return raw
     amp = np.array(raw.observed["amplitude"][:k])
-    redo = np.flatnonzero(~np.all(np.isfinite(amp), axis=1))
-    if redo.size == 0:
-        return raw
     n = amp.shape[1]
+    for budget in (min(problem.flow.max_steps, 4 * AMPLITUDE_MAX_STEPS), None):
+        redo = np.flatnonzero(~np.all(np.isfinite(amp), axis=1))
+        if redo.size == 0:
+            break
 
-    @eqx.filter_jit
-    def full(u, p):
-        return orbit_amplitude(problem.flow, problem.vector_field, u[:n], u[n],
-                               problem.params_at(p), problem.amplitude_points)
+        @eqx.filter_jit
+        def again(u, p, budget=budget):
+            return orbit_amplitude(problem.flow, problem.vector_field, u[:n], u[n],
+                                   problem.params_at(p), problem.amplitude_points,
+                                   max_steps=budget)
 
-    for i in redo:
-        amp[i] = np.asarray(full(raw.u[i], raw.p[i]))
+        for i in redo:
+            amp[i] = np.asarray(again(raw.u[i], raw.p[i]))
     amp_all = jnp.asarray(raw.observed["amplitude"]).at[:k].set(jnp.asarray(amp))
     observed = {**raw.observed, "amplitude": amp_all}
     return eqx.tree_at(lambda r: r.observed, raw, observed)
