@@ -944,7 +944,10 @@ def continue_cycles(
     - `throw`: raise `RuntimeError` if the run ended abnormally (minimum step, NaN) instead
       of returning the branch with that `result`.
 
-    **Returns:** a `CycleBranch`.
+    **Returns:** a `CycleBranch`. A shooting run whose corrector stalls on the residual's
+    integration noise (at least 3 of 5 steps failed below `ds_max / 64`, and the noise
+    measured there exceeds a third of the corrector's tolerance) ends with
+    `RESULTS.noise_floor` instead of spending its remaining steps.
 
     **Raises:** `ValueError` for bad input or when the start cannot be corrected to a cycle
     (for example a guess that collapses onto the equilibrium).
