@@ -38,6 +38,10 @@ class RESULTS(eqx.Enumeration):
     )
     no_fold = "The unstable cycle branch left `v_range` without a fold."
     cycles_failed = "The cycle branch ended abnormally (see `cycles.result`)."
+    cycles_unfinished = (
+        "The hunting branch stopped while still descending below every fold it located: the "
+        "nonlinear critical speed is lower (raise `max_steps_cycles`; see `cycles.result`)."
+    )
     optimiser_failed = "The optimiser did not converge within `max_steps`."
     points_failed = "Some points failed (see `ok` and `errors`)."
     integration_failed = "An integration failed (max_steps of the Flow exceeded, or blow-up)."

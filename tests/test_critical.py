@@ -44,6 +44,32 @@ def test_critical_speeds_exact(exact_cs):
     assert abs(cs.fold_amplitude - 1.0) < 1e-6  # r at the fold = sqrt(a / 2q)
 
 
+def test_unfinished_branch_gives_no_v_nlin(exact_cs):
+    # Four cycle steps from the Hopf point at -0.1 do not reach the fold at -1.1: the branch
+    # stops while still descending, so no v_nlin (not "no fold in v_range").
+    problem, _ = exact_cs
+    flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
+    cs = rj.critical_speeds(problem, v_range=(-1.5, 0.4), flow=flow, max_steps_cycles=4)
+    assert cs.result == rj.RESULTS.cycles_unfinished and np.isnan(cs.v_nlin)
+    assert cs.cycles.result == rj.RESULTS.max_steps_reached
+    assert -1.1 < cs.diagnostics["v_nlin_at_most"] < -0.1
+    assert abs(cs.v_lin + 0.1) < 1e-10
+
+
+def test_ends_lowest():
+    # The rule behind `cycles_unfinished`: the branch's last point is its lowest, still
+    # descending, and below the lowest located fold (train-2's branch at 60 steps: folds at
+    # 94.138 and 94.147 m/s, then down to 93.61 m/s at the budget).
+    from railjax.critical._analysis import _ends_lowest
+
+    p = np.array([94.50, 94.30, 94.138, 94.147, 94.0, 93.61])
+    assert _ends_lowest(p, 94.138)
+    assert not _ends_lowest(p, 93.0)  # a fold below the end: that fold is v_nlin
+    assert _ends_lowest(p[:2], np.nan)  # no fold yet, still descending
+    assert not _ends_lowest(np.array([94.5, 90.0, 92.0]), 90.0)  # turned back up
+    assert not _ends_lowest(np.array([94.5]), np.nan)
+
+
 def test_direct_solves_and_derivatives_exact(exact_cs):
     problem, cs = exact_cs
 

@@ -44,7 +44,10 @@ class CriticalSpeeds(eqx.Module):
     - `diagnostics`: steps, Newton iterations, result codes, wall times.
     - `result`: `RESULTS.successful`, `RESULTS.no_hopf_point` (no `v_lin`),
       `RESULTS.no_fold` (the unstable cycle branch left `v_range`: no `v_nlin`) or
-      `RESULTS.cycles_failed` (the cycle branch ended abnormally before a fold).
+      `RESULTS.cycles_failed` (the cycle branch ended abnormally before a fold) or
+      `RESULTS.cycles_unfinished` (the branch stopped, at its step budget or a noise floor,
+      while still descending below every fold it located: `v_nlin` is NaN and
+      `diagnostics["v_nlin_at_most"]` the speed it reached).
     """
 
     v_lin: float
@@ -86,6 +89,17 @@ def _state_index(model, state):
         lateral = [i for i, s in enumerate(names or ()) if s.startswith("y_")]
         state = lateral[0] if lateral else 0
     return state_index(state, names, model.y0().shape[0])
+
+
+def _ends_lowest(p_cyc: np.ndarray, v_nlin: float) -> bool:
+    """Whether a hunting branch ends at its lowest speed, still descending, below `v_nlin`
+    (the lowest located fold; NaN if none): then the cycles reach lower speeds than any fold
+    found, and `v_nlin` is not the nonlinear critical speed."""
+    p_cyc = np.asarray(p_cyc, dtype=float)
+    if p_cyc.size < 2:
+        return False
+    descending = p_cyc[-1] < p_cyc[-2] and int(np.argmin(p_cyc)) == p_cyc.size - 1
+    return bool(descending and not (np.isfinite(v_nlin) and p_cyc[-1] >= v_nlin))
 
 
 def critical_speeds(
@@ -244,7 +258,21 @@ def critical_speeds(
         v_nlin, fold_amp, fold_period = np.nan, np.nan, np.nan
         diagnostics["note"] = "the unstable cycle branch left v_range without a fold"
     result = RESULTS.successful
-    if not np.isfinite(v_nlin):
+    unfinished = hopf_type == "subcritical" and _ends_lowest(p_cyc, v_nlin)
+    if unfinished and not bool(cb.result == RESULTS.reached_p_min):
+        # The branch stopped (step budget, noise floor, ...) while still descending, below
+        # any fold it located: cycles exist at lower speeds, so that fold is not v_nlin.
+        diagnostics["note"] = (f"the hunting branch ended at {p_cyc[-1]:.6g} m/s, below its "
+                               "lowest located fold and still descending: v_nlin is lower "
+                               "(raise max_steps_cycles)")
+        diagnostics["v_nlin_at_most"] = float(p_cyc[-1])
+        v_nlin, fold_amp, fold_period, fold, fold_guess = np.nan, np.nan, np.nan, None, None
+        result = RESULTS.cycles_unfinished
+    elif unfinished:
+        diagnostics["note"] = "the unstable cycle branch left v_range below its folds"
+        v_nlin, fold_amp, fold_period, fold, fold_guess = np.nan, np.nan, np.nan, None, None
+        result = RESULTS.no_fold
+    elif not np.isfinite(v_nlin):
         result = RESULTS.no_fold if is_normal_stop(cb.result) else RESULTS.cycles_failed
     raise_if(throw, result, "critical_speeds")
     return CriticalSpeeds(h.p, v_nlin, h.frequency, hopf_type, h.lyapunov, fold_amp,
