@@ -304,6 +304,6 @@ def test_noise_watch_stops_only_a_noise_stalled_run(eps):
     if eps == 0.0:
         assert watch.noise < 1e-6 and not any(stop)
     elif eps == 1e-9:
-        assert 1e-3 < watch.noise < 1.0 / 3.0 and not any(stop)
+        assert 1e-3 < watch.noise < 1.0 and not any(stop)
     else:
         assert watch.noise > 10.0 and stop[0] and watch.stopped

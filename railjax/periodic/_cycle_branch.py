@@ -414,10 +414,12 @@ class _NoiseWatch:
     rejected steps, benchmarks/coach3d_anatomy.py). When at least 3 of the last 5 steps
     failed and the step is below `ds_max / 64`, the noise is measured at the last accepted
     point: `F(u + delta) - F(u) - G_u delta` for 4 random `delta` of 1e-14 relative, and
-    the Newton step that the point's bordered Jacobian makes of it; if either exceeds a
-    third of what Newton's test accepts (`|F| < atol`, `|dz| < atol + rtol |z|`), the run
-    stops with `RESULTS.noise_floor`. At most one measurement every 10 steps; it compiles
-    one residual, and only when a stall is suspected.
+    the Newton step that the point's bordered Jacobian makes of it; if either exceeds what
+    Newton's test accepts (`|F| < atol`, `|dz| < atol + rtol |z|`), the run stops with
+    `RESULTS.noise_floor`. (Below that, convergence is a matter of chance but possible: on
+    coach-3d at 122-124.5 m/s, noise 0.3-0.9 of the tolerance, the run still advanced with
+    1-3 Jacobians a step.) At most one measurement every 10 steps; it compiles one
+    residual, and only when a stall is suspected.
     """
 
     def __init__(self, problem, alg: PALC, ds_max: float, user=None):
@@ -444,7 +446,7 @@ class _NoiseWatch:
             return False
         self.since = 0
         self.noise = self.measure(self.last)
-        self.stopped = self.noise > 1.0 / 3.0
+        self.stopped = self.noise > 1.0
         return self.stopped
 
     def measure(self, state) -> float:
@@ -946,7 +948,7 @@ def continue_cycles(
 
     **Returns:** a `CycleBranch`. A shooting run whose corrector stalls on the residual's
     integration noise (at least 3 of 5 steps failed below `ds_max / 64`, and the noise
-    measured there exceeds a third of the corrector's tolerance) ends with
+    measured there exceeds the corrector's tolerance) ends with
     `RESULTS.noise_floor` instead of spending its remaining steps.
 
     **Raises:** `ValueError` for bad input or when the start cannot be corrected to a cycle
