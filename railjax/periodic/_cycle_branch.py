@@ -407,19 +407,22 @@ class _NoiseWatch:
     """A `run_continuation` callback that ends a shooting run stalled by its residual's noise.
 
     A shooting residual carries the integration's noise (`corrector_tolerance`); where that
-    noise, carried through the bordered Jacobian, moves the Newton step by more than the
-    corrector's tolerance, no step length lets the corrector converge, and the run would
+    noise exceeds the corrector's tolerance, no step length lets the corrector converge,
+    and the run would
     spend the rest of its step budget halving and rejecting steps (coach-3d in deep flange
     contact at 124.7 m/s: residual noise 1-4e-8 against the tolerance 1e-8, 250 s of
     rejected steps, benchmarks/coach3d_anatomy.py). When at least 3 of the last 5 steps
     failed and the step is below `ds_max / 64`, the noise is measured at the last accepted
-    point: `F(u + delta) - F(u) - G_u delta` for 4 random `delta` of 1e-14 relative, and
-    the Newton step that the point's bordered Jacobian makes of it; if either exceeds what
-    Newton's test accepts (`|F| < atol`, `|dz| < atol + rtol |z|`), the run stops with
-    `RESULTS.noise_floor`. (Below that, convergence is a matter of chance but possible: on
-    coach-3d at 122-124.5 m/s, noise 0.3-0.9 of the tolerance, the run still advanced with
-    1-3 Jacobians a step.) At most one measurement every 10 steps; it compiles one
-    residual, and only when a stall is suspected.
+    point, `max |F(u + delta) - F(u) - G_u delta|` over 4 random `delta` of 1e-14 relative;
+    where it exceeds the corrector's `atol`, which Newton's test needs `|F|` to be below,
+    the run stops with `RESULTS.noise_floor`. (Below that, convergence is a matter of
+    chance but possible: on coach-3d at 122-124.5 m/s, noise 0.3-0.9 of the tolerance, the
+    run still advanced with 1-3 Jacobians a step. A version that also tested the Newton
+    step the bordered Jacobian makes of the noise, against the step test's tolerance,
+    stopped that run at 123.4 m/s, where it still advances: the bordered Jacobian's
+    smallest singular value, 1e-3 there, magnifies the noise in the step.) At most one
+    measurement every 10 steps; it compiles one residual, and only when a stall is
+    suspected.
     """
 
     def __init__(self, problem, alg: PALC, ds_max: float, user=None):
@@ -427,7 +430,7 @@ class _NoiseWatch:
         self.recent: collections.deque = collections.deque(maxlen=5)
         self.last = None
         self.since = 10
-        self.noise = None  # the measured Newton-step noise (relative to the tolerance)
+        self.noise = None  # the measured residual noise, relative to the corrector's atol
         self.stopped = False
         self._residual = None
 
@@ -450,28 +453,22 @@ class _NoiseWatch:
         return self.stopped
 
     def measure(self, state) -> float:
+        """The residual's noise at `state`, relative to the corrector's `atol`."""
         if self._residual is None:
             self._residual = eqx.filter_jit(lambda pr, u, p: pr.residual(u, p))
         u, p = jnp.asarray(state.u), jnp.asarray(state.p)
         f0 = np.asarray(self._residual(self.problem, u, p))
-        jac, tau = np.asarray(state.jac), np.asarray(state.tau)
-        m = u.shape[0]
-        bordered = np.vstack([jac, _weights(self.alg, m) * tau])
-        z = np.concatenate([np.asarray(u), np.asarray(p).reshape(1)])
-        tol = self.alg.corrector.atol + self.alg.corrector.rtol * np.abs(z)
-        atol = self.alg.corrector.atol
+        g_u = np.asarray(state.jac)[:, :u.shape[0]]
         rng = np.random.default_rng(0)
         worst = 0.0
         for _ in range(4):
-            delta = 1e-14 * np.maximum(np.abs(np.asarray(u)), 1.0) * rng.standard_normal(m)
+            delta = 1e-14 * np.maximum(np.abs(np.asarray(u)), 1.0) * rng.standard_normal(
+                u.shape[0])
             # The change beyond the linear response `G_u delta`: the noise.
             df = (np.asarray(self._residual(self.problem, u + jnp.asarray(delta), p)) - f0
-                  - jac[:, :m] @ delta)
-            dz = np.linalg.solve(bordered, np.concatenate([df, [0.0]]))
-            # Newton's test needs both the step below `atol + rtol |z|` and `|F| < atol`.
-            worst = max(worst, float(np.max(np.abs(dz) / tol)),
-                        float(np.max(np.abs(df))) / atol)
-        return worst
+                  - g_u @ delta)
+            worst = max(worst, float(np.max(np.abs(df))))
+        return worst / self.alg.corrector.atol
 
 
 def corrector_tolerance(n: int) -> float:
@@ -948,7 +945,7 @@ def continue_cycles(
 
     **Returns:** a `CycleBranch`. A shooting run whose corrector stalls on the residual's
     integration noise (at least 3 of 5 steps failed below `ds_max / 64`, and the noise
-    measured there exceeds the corrector's tolerance) ends with
+    measured there exceeds the corrector's `atol`) ends with
     `RESULTS.noise_floor` instead of spending its remaining steps.
 
     **Raises:** `ValueError` for bad input or when the start cannot be corrected to a cycle
