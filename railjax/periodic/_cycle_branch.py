@@ -413,16 +413,17 @@ class _NoiseWatch:
     contact at 124.7 m/s: residual noise 1-4e-8 against the tolerance 1e-8, 250 s of
     rejected steps, benchmarks/coach3d_anatomy.py). When at least 3 of the last 5 steps
     failed and the step is below `ds_max / 64`, the noise is measured at the last accepted
-    point, `max |F(u + delta) - F(u) - G_u delta|` over 4 random `delta` of 1e-14 relative;
-    where it exceeds the corrector's `atol`, which Newton's test needs `|F|` to be below,
-    the run stops with `RESULTS.noise_floor`. (Below that, convergence is a matter of
-    chance but possible: on coach-3d at 122-124.5 m/s, noise 0.3-0.9 of the tolerance, the
-    run still advanced with 1-3 Jacobians a step. A version that also tested the Newton
-    step the bordered Jacobian makes of the noise, against the step test's tolerance,
-    stopped that run at 123.4 m/s, where it still advances: the bordered Jacobian's
-    smallest singular value, 1e-3 there, magnifies the noise in the step.) At most one
-    measurement every 10 steps; it compiles one residual, and only when a stall is
-    suspected.
+    point, the median over 4 random `delta` of 1e-14 relative of
+    `max |F(u + delta) - F(u) - G_u delta|`; where it exceeds the corrector's `atol`, which
+    Newton's test needs `|F|` to be below, the run stops with `RESULTS.noise_floor`. (Near
+    that threshold convergence is a matter of chance: coach-3d's default run advanced from
+    122 to 124.7 m/s with noise 0.8-4 times the tolerance, with 1-3 Jacobians a step and
+    rejections, then spent 250 s there without progress; restarted from its branch at
+    121.3 m/s with another arclength scale it stops at 123.4 m/s, where the largest of the
+    4 samples is 1.6 times the tolerance, after 3 rejected steps. The Newton step that the
+    bordered Jacobian makes of the noise is no better measure: the Jacobian's smallest
+    singular value, 1e-3 there, magnifies the noise in the step.) At most one measurement
+    every 10 steps; it compiles one residual, and only when a stall is suspected.
     """
 
     def __init__(self, problem, alg: PALC, ds_max: float, user=None):
@@ -460,15 +461,16 @@ class _NoiseWatch:
         f0 = np.asarray(self._residual(self.problem, u, p))
         g_u = np.asarray(state.jac)[:, :u.shape[0]]
         rng = np.random.default_rng(0)
-        worst = 0.0
+        sizes = []
         for _ in range(4):
             delta = 1e-14 * np.maximum(np.abs(np.asarray(u)), 1.0) * rng.standard_normal(
                 u.shape[0])
             # The change beyond the linear response `G_u delta`: the noise.
             df = (np.asarray(self._residual(self.problem, u + jnp.asarray(delta), p)) - f0
                   - g_u @ delta)
-            worst = max(worst, float(np.max(np.abs(df))))
-        return worst / self.alg.corrector.atol
+            sizes.append(float(np.max(np.abs(df))))
+        # The median: where the typical perturbation's noise alone fails Newton's test.
+        return float(np.median(sizes)) / self.alg.corrector.atol
 
 
 def corrector_tolerance(n: int) -> float:
