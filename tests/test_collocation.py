@@ -184,7 +184,8 @@ def test_stiff_branch_from_hopf_through_fold(tmp_path):
     np.testing.assert_array_equal(np.asarray(back.multipliers), np.asarray(cb.multipliers))
 
 
-@pytest.mark.parametrize("fold_locator", ["newton", "secant"])
+@pytest.mark.parametrize("fold_locator", [pytest.param("newton", marks=pytest.mark.slow),
+                                          "secant"])
 def test_branch_from_a_cycle_matches_shooting(fold_locator):
     # Start from a shot `Cycle`: the mesh comes from integrating it over its period. Both
     # fold locators, against the exact fold (mu = -1) and the shooting branch's points.
