@@ -48,9 +48,9 @@ class RESULTS(eqx.Enumeration):
     period_ran_away = "The period ran to a bound of its allowed interval."
     wrong_direction = "The orbit crosses the section against its `direction`."
     noise_floor = (
-        "The corrector stalled where the shooting residual's integration noise moves the Newton "
-        "step by more than the corrector's tolerance: the branch cannot be followed further "
-        "with this flow (a tighter `flow` rtol lowers the noise, at more steps per period)."
+        "The corrector stalled where the shooting residual's integration noise exceeds the "
+        "corrector's tolerance: the branch cannot be followed further with this flow (a "
+        "tighter `flow` rtol lowers the noise, at more steps per period)."
     )
 
 

@@ -419,10 +419,11 @@ class _NoiseWatch:
     that threshold convergence is a matter of chance: coach-3d's default run advanced from
     122 to 124.7 m/s with noise 0.8-4 times the tolerance, with 1-3 Jacobians a step and
     rejections, then spent 250 s there without progress; restarted from its branch at
-    121.3 m/s with another arclength scale it stops at 123.4 m/s, where the largest of the
-    4 samples is 1.6 times the tolerance, after 3 rejected steps. The Newton step that the
-    bordered Jacobian makes of the noise is no better measure: the Jacobian's smallest
-    singular value, 1e-3 there, magnifies the noise in the step.) At most one measurement
+    121.3 m/s with another arclength scale, this rule passes 123.4 m/s (median noise 0.37
+    of `atol`) and stops at 124.17 m/s (3.5) after 14 steps. Rules on the largest sample,
+    or on the Newton step that the bordered Jacobian makes of the noise (its smallest
+    singular value, 1e-3 there, magnifies the noise in the step), stopped that run at
+    123.4 m/s.) At most one measurement
     every 10 steps; it compiles one residual, and only when a stall is suspected.
     """
 
