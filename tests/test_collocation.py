@@ -6,6 +6,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optimistix as optx
 import pytest
 from helpers import (
     hopf_cartesian,
@@ -16,29 +17,13 @@ from helpers import (
     subcritical_cycle,
     subcritical_params,
 )
-from test_cycle_continuation import two_oscillators
+from test_cycle_continuation import _hopf, mu_lens, two_oscillators
+from test_cycle_continuation import nontrivial as _nontrivial
 
 import railjax as rj
 from railjax.continuation._newton import newton
 from railjax.continuation._problem import AbstractContinuationProblem
 from railjax.periodic._collocation import collocation_guess
-
-
-def mu_lens(p):
-    return p["mu"]
-
-
-def _nontrivial(mult):
-    mult = np.asarray(mult)
-    return np.delete(mult, np.argmin(np.abs(mult - 1)))
-
-
-def _hopf(field, n, params):
-    br = rj.continue_equilibria(field, jnp.zeros(n), params, mu_lens, p_span=(-0.5, 0.5),
-                                ds=0.07, ds_max=0.1)
-    (h,) = br.hopf_points()
-    return h
-
 
 # -- the tableau ----------------------------------------------------------------------------
 
@@ -166,7 +151,7 @@ def _check_exact_branch(cb, exact, slow_key, rtol_mult=1e-9):
 
 def test_stiff_branch_from_hopf_through_fold(tmp_path):
     params = subcritical_params(-0.5)
-    h = _hopf(stiff_hopf_field, 3, params)
+    h = _hopf(stiff_hopf_field, jnp.zeros(3), params)
     cb = rj.continue_cycles(stiff_hopf_field, h, params, mu_lens, p_span=(-1.2, 0.0),
                             max_steps=80, method="collocation")
     assert cb.result == rj.RESULTS.reached_p_max
@@ -287,7 +272,7 @@ class _State(eqx.Module):
 def test_noise_watch_stops_only_a_noise_stalled_run(eps):
     from railjax.periodic._cycle_branch import _NoiseWatch
 
-    alg = rj.PALC(corrector=__import__("optimistix").Newton(rtol=1e-8, atol=1e-8))
+    alg = rj.PALC(corrector=optx.Newton(rtol=1e-8, atol=1e-8))
     jac = jnp.asarray([[2.0, 1.0, -1.0], [0.0, 3.0, -1.0]])
     tau = jnp.asarray([1.0, 1.0, 1.0]) / np.sqrt(3.0)
 

@@ -180,11 +180,10 @@ class CollocationProblem(AbstractContinuationProblem):
         res = ys - starts[:, None, :] - h * jnp.einsum("kl,jln->jkn", jnp.asarray(a), fy)
         return jnp.concatenate([res.reshape(-1), self.section(ys[-1, -1])[None]])
 
-    def residual_and_jacobian(self, u, p):
-        """`(G, [G_u | G_p])` with `G_u` assembled from its blocks: `df/dy` at the `N m`
-        collocation points (`n` tangents each) instead of `N m n + 2` tangents of the whole
-        residual; the period and parameter columns by one `jvp` each."""
-        ys, period = _split(u, self.shape)
+    def _interval_blocks(self, ys, period, p):
+        """`K_j = I - (T / N) (A (x) I) diag(J_jl)`, `(N, m n, m n)`: interval `j`'s diagonal
+        block of `G_u` (rows `(k, alpha)`, columns `(l, beta)`), whose inverse also gives the
+        transfer matrix of the linearised step."""
         n_int, m, n = self.shape
         _, a = radau_tableau(m)
         par = self.params_at(p)
@@ -192,9 +191,16 @@ class CollocationProblem(AbstractContinuationProblem):
         jac = jax.vmap(lambda ti, yi: jax.jacfwd(lambda y: self.vector_field(ti, y, par))(yi))(
             t, ys.reshape(-1, n)).reshape(n_int, m, n, n)
         h = period / n_int
-        # Interval j's block of G_u: rows (k, alpha), columns (l, beta).
-        blocks = jnp.eye(m * n, dtype=u.dtype)[None] - h * jnp.einsum(
+        return jnp.eye(m * n, dtype=ys.dtype)[None] - h * jnp.einsum(
             "kl,jlab->jkalb", jnp.asarray(a), jac).reshape(n_int, m * n, m * n)
+
+    def residual_and_jacobian(self, u, p):
+        """`(G, [G_u | G_p])` with `G_u` assembled from its blocks: `df/dy` at the `N m`
+        collocation points (`n` tangents each) instead of `N m n + 2` tangents of the whole
+        residual; the period and parameter columns by one `jvp` each."""
+        ys, period = _split(u, self.shape)
+        n_int, m, n = self.shape
+        blocks = self._interval_blocks(ys, period, p)
         size = n_int * m * n
         g_y = jax.scipy.linalg.block_diag(*[blocks[j] for j in range(n_int)])
         rows, cols = _coupling(self.shape)
@@ -224,22 +230,11 @@ class CollocationProblem(AbstractContinuationProblem):
     def monodromy(self, u, p) -> Float[Array, "n n"]:
         """The monodromy matrix of the discrete period map (module docstring)."""
         ys, period = _split(u, self.shape)
-        n_int, m, n = self.shape
-        _, a = radau_tableau(m)
-        par = self.params_at(p)
-        t = self._times(period).reshape(-1)
-        jac = jax.vmap(lambda ti, yi: jax.jacfwd(lambda y: self.vector_field(ti, y, par))(yi))(
-            t, ys.reshape(-1, n)).reshape(n_int, m, n, n)
-        h = period / n_int
-        eye_mn = jnp.eye(m * n, dtype=u.dtype)
+        _, m, n = self.shape
         ones = jnp.tile(jnp.eye(n, dtype=u.dtype), (m, 1))
-
-        def transfer(jj):  # (m, n, n) -> P_j (n, n)
-            blocks = jnp.asarray(a)[:, :, None, None] * jj[None, :, :, :]  # (k, l, n, n)
-            k_mat = eye_mn - h * blocks.transpose(0, 2, 1, 3).reshape(m * n, m * n)
-            return jnp.linalg.solve(k_mat, ones)[-n:]
-
-        steps = jax.vmap(transfer)(jac)
+        # P_j: the last block row of K_j^{-1} (1 (x) I).
+        steps = jax.vmap(lambda k_j: jnp.linalg.solve(k_j, ones)[-n:])(
+            self._interval_blocks(ys, period, p))
 
         def mul(acc, pj):
             return pj @ acc, None
