@@ -36,6 +36,7 @@ from .periodic import (
     CycleFoldCurve,
     CycleSpecialPoint,
     Flow,
+    JacobianSparsity,
     PoincareSection,
 )
 from .sweeps import SweepResult
@@ -89,6 +90,8 @@ def _encode(value, key: str, out: _Writer, classes: dict):
         return {"type": "RESULTS", "name": _result_name(value)}
     if isinstance(value, Flow):
         return _encode_flow(value)
+    if isinstance(value, JacobianSparsity):  # its pattern; the colouring is rebuilt from it
+        return {"type": "JacobianSparsity", "pattern": out.array(value.pattern, key)}
     if isinstance(value, (types.FunctionType, types.BuiltinFunctionType)):
         return {"type": "function", "module": value.__module__, "name": value.__qualname__}
     if type(value).__name__ in classes and type(value) is classes[type(value).__name__]:
@@ -221,6 +224,8 @@ class _Reader:
             return getattr(RESULTS, node["name"])
         if kind == "Flow":
             return _decode_flow(node)
+        if kind == "JacobianSparsity":
+            return JacobianSparsity(np.asarray(self.array(node["pattern"]), dtype=bool))
         if kind == "function":
             return self.function(node)
         if kind == "pytree":

@@ -209,6 +209,34 @@ def test_loose_jacobian_flow_keeps_points_and_fold(fold_locator):
             assert abs(lead - exact["multiplier"]) < 1e-3 * max(1.0, exact["multiplier"])
 
 
+@pytest.mark.parametrize("fold_locator", ["secant", "newton"])
+def test_frozen_grid_keeps_exact_points_and_fold(fold_locator):
+    # Every corrector solve on the step grid of its predicted point: the points are the
+    # exact cycles to the flow's accuracy, the fold is at mu = -1, and each point's
+    # residual on its own frozen grid is at round-off (Newton converged quadratically).
+    params = subcritical_params(-0.5)
+    h = _hopf(hopf_cartesian, jnp.zeros(2), params)
+    flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
+    cb = rj.continue_cycles(hopf_cartesian, h, params, mu_lens, p_span=(-1.2, -0.02),
+                            flow=flow, frozen_grid=True, fold_locator=fold_locator,
+                            max_steps=80)
+    assert cb.result == rj.RESULTS.reached_p_max
+    check_subcritical_branch(cb)
+    (fold,) = cb.fold_points()
+    assert fold.converged and abs(fold.p + 1.0) < 1e-8
+    problem = rj.CycleProblem(hopf_cartesian, params, mu_lens, cb.section, flow,
+                              frozen_grid=True)
+    k = len(cb.p) // 2
+    u = jnp.concatenate([cb.y0[k], cb.period[k][None]])
+    p = jnp.asarray(cb.p[k])
+    frozen = problem.freeze(u, p)
+    assert frozen.grid is not None and problem.grid is None
+    assert float(jnp.max(jnp.abs(frozen.residual(u, p)))) < 1e-12
+    with pytest.raises(ValueError, match="frozen_grid"):
+        rj.continue_cycles(hopf_cartesian, h, params, mu_lens, p_span=(-1.2, -0.02),
+                           flow=flow, frozen_grid="yes")
+
+
 def test_jacobian_flow_argument_is_checked():
     params = subcritical_params(-0.5)
     h = _hopf(hopf_cartesian, jnp.zeros(2), params)

@@ -1,5 +1,6 @@
 """Saved results: bit-identical round trips, format versions, clear errors."""
 
+import dataclasses
 import functools
 import json
 import warnings
@@ -106,6 +107,20 @@ def test_cycle_branch_round_trip(tmp_path):
     assert back.section == cyc.section
     assert type(back.flow.solver) is type(cyc.flow.solver)
     assert (back.flow.rtol, back.flow.atol) == (cyc.flow.rtol, cyc.flow.atol)
+
+
+def test_cycle_branch_with_jacobian_sparsity_round_trip(tmp_path):
+    # A large model's branch carries the sparsity pattern of its corrector's Jacobians.
+    cs, _ = compute_toy()
+    pattern = np.array([[1, 0, 1], [0, 1, 0], [1, 1, 1]], dtype=bool)
+    sparse = rj.periodic.JacobianSparsity(pattern)
+    cyc = dataclasses.replace(cs.cycles, jacobian_sparsity=sparse)
+    back = rj.io.load(rj.io.save(cyc, tmp_path / "sparse.npz"))
+    assert isinstance(back.jacobian_sparsity, rj.periodic.JacobianSparsity)
+    assert back.jacobian_sparsity == sparse
+    assert np.array_equal(back.jacobian_sparsity.pattern, pattern)
+    assert np.array_equal(back.jacobian_sparsity.colors, sparse.colors)
+    assert sparse.num_colors == 3  # every two columns share row 2
 
 
 def test_cycle_round_trip_and_orbit(tmp_path):

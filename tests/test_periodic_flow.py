@@ -47,6 +47,36 @@ def test_flow_derivative_in_end_time_is_vector_field():
     assert np.max(np.abs(np.asarray(d - hopf_cartesian(0.0, y1, params)))) < 1e-8
 
 
+@pytest.mark.parametrize("solver", [dfx.Tsit5(), implicit_solver()], ids=["tsit5", "kv5"])
+def test_frozen_step_grid(solver):
+    # On its own step grid the flow is the adaptive flow, step for step; on a frozen grid a
+    # linear field's flow map is linear in y0 (for any change of y0, however large), and
+    # its derivative in T is the scaled steps' (d/dT of y on the grid T * tau), which
+    # matches f(y(T)) to the flow's accuracy.
+    flow = rj.Flow(solver, rtol=1e-8, atol=1e-10)
+    params = {"A": A_OSC}
+    y0 = jnp.array([1.0, 0.5])
+    t1 = jnp.asarray(7.0, dtype=float)
+    grid = jax.jit(lambda y, t: flow.step_grid(linear_field, y, params, t))(y0, t1)
+    k = int(np.sum(np.asarray(grid) < 1.0))
+    assert grid.shape == (flow.max_steps + 1,) and k > 5
+    assert float(grid[0]) == 0.0 and float(grid[k]) == 1.0 and np.all(np.diff(grid[:k + 1]) > 0)
+    on_grid = jax.jit(lambda y, t: flow.flow_on_grid(linear_field, y, params, t, grid))
+    adaptive = jax.jit(lambda y, t: flow.flow(linear_field, y, params, t))
+    # (The same steps up to the rounding of `T * (t_k / T)`.)
+    assert np.max(np.abs(np.asarray(on_grid(y0, t1) - adaptive(y0, t1)))) < 1e-14
+    exact = scipy.linalg.expm(np.asarray(A_OSC) * 7.0)
+    assert np.max(np.abs(np.asarray(on_grid(y0, t1)) - exact @ np.asarray(y0))) < 1e-7
+    jac = np.asarray(jax.jacfwd(on_grid)(y0, t1))
+    big = jnp.array([-3.0, 40.0])
+    linear = np.asarray(on_grid(y0 + big, t1) - on_grid(y0, t1)) - jac @ np.asarray(big)
+    assert np.max(np.abs(linear)) < 1e-12
+    dt = np.asarray(jax.jacfwd(on_grid, argnums=1)(y0, t1))
+    assert np.max(np.abs(dt - np.asarray(A_OSC) @ np.asarray(on_grid(y0, t1)))) < 1e-6
+    bad = jnp.full_like(grid, jnp.nan)
+    assert np.all(np.isnan(np.asarray(flow.flow_on_grid(linear_field, y0, params, t1, bad))))
+
+
 def _steps(solver, f, y0, params):
     flow = rj.Flow(solver, rtol=1e-8, atol=1e-10)
     sol = jax.jit(lambda y: flow.solve(f, y, params, 0.0, 20.0))(y0)

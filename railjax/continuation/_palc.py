@@ -233,6 +233,8 @@ class PALC(eqx.Module):
         z = jnp.concatenate([state.u, state.p[None]])
         z_pred = z + state.ds * state.tau
         wtau = w * state.tau
+        # One problem for the whole step (a shooting problem's frozen step grid).
+        problem = problem.freeze(z_pred[:m], z_pred[m])
 
         def corrector_system(zz):
             arc = jnp.dot(wtau, zz - z_pred)

@@ -101,6 +101,16 @@ class AbstractContinuationProblem(eqx.Module):
         return value_and_jacfwd(lambda z: self.residual(z[:m], z[m]),
                                 jnp.concatenate([u, p[None]]))
 
+    def freeze(self, u: Array, p: Array) -> "AbstractContinuationProblem":
+        """The problem a corrector solve near `(u, p)` works on; default: `self`.
+
+        PALC calls it once per step, at the predicted point. A problem whose residual has
+        a discrete structure of its own (the step sequence of an adaptive integration)
+        returns itself with that structure fixed, so that its residual is smooth over the
+        corrector's iterations (`CycleProblem(frozen_grid=True)`)."""
+        del u, p
+        return self
+
     def observe(self, u: Array, p: Array, jac_u: Array):
         """Per-point data (a PyTree of arrays) stored along the branch. Default: nothing."""
         del u, p, jac_u

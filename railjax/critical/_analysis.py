@@ -116,6 +116,7 @@ def critical_speeds(
     fold_locator="auto",
     jacobian_flow="auto",
     jacobian_sparsity="auto",
+    frozen_grid="auto",
     locate="lowest_fold",
     progress: bool = False,
     lyapunov: bool = False,
@@ -166,6 +167,8 @@ def critical_speeds(
       "auto" uses the variational equations with the model's coloured field Jacobian
       above 20 states (the coach: 22 linearisations per stage instead of 68), `None`
       `jax.jacfwd` through the solve.
+    - `frozen_grid`: freeze the flow's steps within each corrector solve of the hunting
+      branch (see `continue_cycles`): "auto" above 20 states, `True` or `False`.
     - `progress`: progress bars.
     - `lyapunov`: also compute the first Lyapunov coefficient (third derivatives of the
       model: minutes of compilation for tabulated contact or the coach, and not meaningful
@@ -229,7 +232,7 @@ def critical_speeds(
                          amplitude=amplitude, max_steps=max_steps_cycles,
                          ds_max=float(cycle_ds_max),
                          fold_locator=fold_locator, jacobian_flow=jacobian_flow,
-                         jacobian_sparsity=jacobian_sparsity,
+                         jacobian_sparsity=jacobian_sparsity, frozen_grid=frozen_grid,
                          locate=locate, progress=progress, callback=callback)
     t_cyc = time.perf_counter() - t0
     diagnostics["cycles"] = {"points": int(cb.num_points), "steps": int(cb.num_steps),

@@ -183,6 +183,7 @@ def _hopf_start(f, hopf: SpecialPoint, params, where, p_span, amplitude):
 @eqx.filter_jit
 def _correct_fixed_p(problem: CycleProblem | CollocationProblem, u0, p, newton, max_steps: int):
     m = u0.shape[0]
+    problem = problem.freeze(u0, p)
 
     def value_and_jac(u):  # the problem's Jacobian (at its `jacobian_flow`, if any)
         g, jac = problem.residual_and_jacobian(u, p)
@@ -457,9 +458,12 @@ class _NoiseWatch:
     def measure(self, state) -> float:
         """The residual's noise at `state`, relative to the corrector's `atol`."""
         if self._residual is None:
+            self._freeze = eqx.filter_jit(lambda pr, u, p: pr.freeze(u, p))
             self._residual = eqx.filter_jit(lambda pr, u, p: pr.residual(u, p))
         u, p = jnp.asarray(state.u), jnp.asarray(state.p)
-        f0 = np.asarray(self._residual(self.problem, u, p))
+        # On a step's own problem: one frozen grid for all samples where the run has one.
+        problem = self._freeze(self.problem, u, p)
+        f0 = np.asarray(self._residual(problem, u, p))
         g_u = np.asarray(state.jac)[:, :u.shape[0]]
         rng = np.random.default_rng(0)
         sizes = []
@@ -467,7 +471,7 @@ class _NoiseWatch:
             delta = 1e-14 * np.maximum(np.abs(np.asarray(u)), 1.0) * rng.standard_normal(
                 u.shape[0])
             # The change beyond the linear response `G_u delta`: the noise.
-            df = (np.asarray(self._residual(self.problem, u + jnp.asarray(delta), p)) - f0
+            df = (np.asarray(self._residual(problem, u + jnp.asarray(delta), p)) - f0
                   - g_u @ delta)
             sizes.append(float(np.max(np.abs(df))))
         # The median: where the typical perturbation's noise alone fails Newton's test.
@@ -869,6 +873,7 @@ def continue_cycles(
     fold_locator="auto",
     jacobian_flow="auto",
     jacobian_sparsity="auto",
+    frozen_grid="auto",
     method="shooting",
     callback=None,
     progress: bool = False,
@@ -931,6 +936,13 @@ def continue_cycles(
       when their `num_colors + 1` linearisations per stage are fewer than half the dense
       path's `n + 2`; else `jax.jacfwd` through the solve), `None` (always `jacfwd`) or a
       `JacobianSparsity`.
+    - `frozen_grid`: freeze the flow's step sequence within each corrector solve
+      (`CycleProblem(frozen_grid=True)`): `True`, `False` or "auto" (default: for more
+      than 20 states). An adaptive integration's residual moves by the flow's error when
+      a round-off perturbation changes its steps, which on large models in flange
+      contact reaches the corrector's tolerance (the corrector then converges by chance
+      and the step length collapses); on a frozen grid the residual is smooth and Newton
+      converges to round-off. Shooting only.
     - `method`: the discretisation of the cycles: "shooting" (default: single shooting on
       the section with `flow`, Schupp's method) or "collocation" (`Collocation()`: Radau
       IIA collocation on a fixed mesh of 16 intervals of degree 6, `CollocationProblem`),
@@ -976,6 +988,10 @@ def continue_cycles(
     n_states = int(np.shape(start.y0 if isinstance(start, Cycle) else start.y)[0])
     fold_locator = fold_locator_for(fold_locator, n_states)
     jacobian_flow = jacobian_flow_for(jacobian_flow, flow, n_states)
+    if frozen_grid == "auto":
+        frozen_grid = n_states > 20
+    if not isinstance(frozen_grid, bool):
+        raise ValueError(f'frozen_grid must be True, False or "auto", got {frozen_grid!r}')
     sparsity_cache = []
 
     def sparsity(s0, p0):
@@ -1016,7 +1032,8 @@ def continue_cycles(
         if scheme is None:
             problem = CycleProblem(f, par, StableLens(where), sec, flow,
                                    jacobian_flow=jacobian_flow,
-                                   jacobian_sparsity=sparsity(s0, p0))
+                                   jacobian_sparsity=sparsity(s0, p0),
+                                   frozen_grid=frozen_grid)
         else:
             problem = CollocationProblem(f, par, StableLens(where), sec, n_states, scheme)
             u_coll, tangent = _collocation_start(f, start, par, where, scheme, s0, t0, q,

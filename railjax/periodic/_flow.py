@@ -9,16 +9,55 @@ from collections.abc import Callable
 
 import diffrax as dfx
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import optimistix as optx
 
-from .._custom_types import Array, Params, VectorField
+from .._custom_types import Array, Float, Params, VectorField
 from .._misc import is_tracer
 from ._root_finder import implicit_solver
 
 
+class GridSteps(dfx.AbstractStepSizeController):
+    """A step-size controller that steps to the given times `times[1], times[2], ...`.
+
+    Unlike `diffrax.StepTo` it takes a padded, traced array: `times` may repeat its last
+    entry (the end time) any number of times, so grids of different lengths share one
+    shape and one compiled program, and it adds no runtime check (no host callback). The
+    first entry is the start time; the solve ends when it reaches `t1`, which must be one
+    of the entries (diffrax rounds a step ending within 100 ULP of `t1` to `t1`).
+    """
+
+    times: Float[Array, " L"]
+
+    def wrap(self, direction):
+        return self
+
+    def init(self, terms, t0, t1, y0, dt0, args, func, error_order):
+        del terms, t0, t1, y0, args, func, error_order
+        if dt0 is not None:
+            raise ValueError("GridSteps takes no dt0: the grid sets every step.")
+        return self.times[1], jnp.asarray(2, jnp.int32)
+
+    def adapt_step_size(self, t0, t1, y0, y1_candidate, args, y_error, error_order,
+                        controller_state):
+        del t0, y0, y1_candidate, args, y_error, error_order
+        k = jnp.minimum(controller_state, self.times.shape[0] - 1)
+        return True, t1, self.times[k], False, controller_state + 1, dfx.RESULTS.successful
+
+
 def _default_solver() -> dfx.AbstractSolver:
     return implicit_solver(dfx.Kvaerno5)
+
+
+# diffrax's marker for "take the stage tolerance from the step-size controller", read off
+# its public `with_stepsize_controller_tols` (the marker itself is not exported).
+_FROM_CONTROLLER = dfx.with_stepsize_controller_tols(optx.Chord)().rtol
+
+
+def _nothing(t, y, args):
+    del t, args
+    return jnp.zeros((), y.dtype)
 
 
 class Flow(eqx.Module):
@@ -149,6 +188,58 @@ class Flow(eqx.Module):
         ok = sol.result == dfx.RESULTS.successful
         y1 = sol.ys[-1]
         return jnp.where(ok, y1, jnp.nan)
+
+    def step_grid(self, f: VectorField, y0: Array, params: Params, t1) -> Float[Array, " L"]:
+        """The step sequence of the adaptive solve from 0 to `t1`, as fractions of `t1`.
+
+        An array of `max_steps + 1` entries: `0`, the accepted steps' end times over `t1`
+        (the last one `1`), then `1` repeated. All-NaN if the solve failed. With
+        `flow_on_grid` it freezes the integration's steps: the flow map on a frozen grid is
+        a smooth function of `y0`, `params` and `t1` (an explicit Runge-Kutta map, or an
+        implicit one solved to its stage tolerance), where the adaptive flow map moves by
+        the flow's error whenever a perturbation of round-off size changes the step
+        sequence.
+        """
+        t1 = jax.lax.stop_gradient(jnp.asarray(t1, dtype=y0.dtype))
+        sol = self.solve(f, jax.lax.stop_gradient(y0), jax.lax.stop_gradient(params),
+                         0.0, t1, saveat=dfx.SaveAt(steps=True, fn=_nothing))
+        ok = sol.result == dfx.RESULTS.successful
+        ends = jnp.where(jnp.isfinite(sol.ts), sol.ts / t1, 1.0)
+        grid = jnp.concatenate([jnp.zeros((1,), y0.dtype), ends])
+        return jnp.where(ok, grid, jnp.nan)
+
+    def flow_on_grid(self, f: VectorField, y0: Array, params: Params, t1,
+                     grid: Float[Array, " L"]) -> Array:
+        """`y(t1)` from `y0` at 0 with the steps `t1 * grid` (`grid` from `step_grid`).
+
+        Differentiable in `y0`, `params` and `t1` (the steps scale with `t1`); all-NaN if
+        the grid is NaN or the integration failed.
+        """
+        t1 = jnp.asarray(t1, dtype=y0.dtype)
+        controller = GridSteps(t1 * grid)
+        sol = dfx.diffeqsolve(
+            dfx.ODETerm(f), self._stage_tolerances(), jnp.zeros((), y0.dtype), t1, None, y0,
+            args=params,
+            saveat=dfx.SaveAt(t1=True), stepsize_controller=controller, adjoint=self.adjoint,
+            max_steps=self.max_steps, throw=False,
+        )
+        ok = (sol.result == dfx.RESULTS.successful) & jnp.all(jnp.isfinite(grid))
+        return jnp.where(ok, sol.ys[-1], jnp.nan)
+
+    def _stage_tolerances(self) -> dfx.AbstractSolver:
+        # An implicit solver's stage iteration takes its tolerances from an adaptive
+        # controller (`diffrax.with_stepsize_controller_tols`); on a grid there is none, so
+        # they are set from the controller the flow would otherwise use.
+        solver = self.solver
+        if not isinstance(solver, dfx.AbstractImplicitSolver):
+            return solver
+        adaptive = self.controller()
+        unset = [a for a in ("rtol", "atol", "norm")
+                 if getattr(solver.root_finder, a) is _FROM_CONTROLLER]
+        if not unset:
+            return solver
+        return eqx.tree_at(lambda s: tuple(getattr(s.root_finder, a) for a in unset), solver,
+                           tuple(getattr(adaptive, a) for a in unset))
 
     def trajectory(self, f: VectorField, y0: Array, params: Params, ts: Array) -> dfx.Solution:
         """Integrate from `ts[0]` to `ts[-1]`, saving the state at every time in `ts`.

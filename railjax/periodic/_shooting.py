@@ -17,7 +17,8 @@ from ._sensitivity import JacobianSparsity, variational_flow
 
 
 def shooting_residual(
-    flow: Flow, f: VectorField, section: PoincareSection, u: Array, params: Params
+    flow: Flow, f: VectorField, section: PoincareSection, u: Array, params: Params,
+    grid: Array | None = None,
 ) -> Array:
     """`R(u) = concat(phi(T, s) - s, [s[index] - value])` for `u = concat(s, [T])`.
 
@@ -30,7 +31,10 @@ def shooting_residual(
     section transversally.
     """
     s, period = u[:-1], u[-1]
-    y_t = flow.flow(f, s, params, period)
+    if grid is None:
+        y_t = flow.flow(f, s, params, period)
+    else:
+        y_t = flow.flow_on_grid(f, s, params, period, grid)
     return jnp.concatenate([y_t - s, section(s)[None]])
 
 
@@ -142,12 +146,22 @@ class CycleProblem(AbstractContinuationProblem):
     amplitude_points: int = eqx.field(default=64, static=True)
     jacobian_flow: Flow | None = None
     jacobian_sparsity: JacobianSparsity | None = eqx.field(default=None, static=True)
+    frozen_grid: bool = eqx.field(default=False, static=True)
+    grid: Array | None = None
 
     def params_at(self, p) -> Params:
         return set_param(self.params, self.where, p)
 
     def residual(self, u, p):
-        return shooting_residual(self.flow, self.vector_field, self.section, u, self.params_at(p))
+        return shooting_residual(self.flow, self.vector_field, self.section, u,
+                                 self.params_at(p), self.grid)
+
+    def freeze(self, u, p) -> "CycleProblem":
+        """This problem with the flow's steps frozen at `(u, p)` (see `frozen_grid`)."""
+        if not self.frozen_grid:
+            return self
+        grid = self.flow.step_grid(self.vector_field, u[:-1], self.params_at(p), u[-1])
+        return eqx.tree_at(lambda pr: pr.grid, self, grid, is_leaf=lambda x: x is None)
 
     def residual_and_jacobian(self, u, p):
         if self.jacobian_sparsity is not None:
@@ -176,7 +190,8 @@ class CycleProblem(AbstractContinuationProblem):
                                dy_dp[:, None]], axis=1)
         bottom = jnp.concatenate([dsec, jnp.zeros((2,), dsec.dtype)])[None]
         jac = jnp.concatenate([top, bottom])
-        if self.jacobian_flow is None:  # the same flow and steps: its end point is the residual's
+        if self.jacobian_flow is None and self.grid is None:
+            # The same flow and steps: its end point is the residual's.
             res = jnp.concatenate([y_t - s, self.section(s)[None]])
         else:
             res = self.residual(u, p)
