@@ -145,10 +145,12 @@ def critical_speeds(
       coach's whole hunting branch over 20-160 m/s takes 147, about 45 of them in a
       narrow wiggle of folds and torus points near flange contact at 153-158 m/s).
     - `cycle_ds_max`: the largest step of the cycle continuation (`continue_cycles`'
-      `ds_max`, in its weighted arclength): "auto" takes 3 above 20 states, else 1 (the
-      coach: its whole branch to 160 m/s in 116 steps and 182 s with 3, 147 steps and
-      335 s with 1; most of its steps below 150 m/s converge with one Jacobian at the
-      largest step allowed).
+      `ds_max`, in its weighted arclength): "auto" takes 10 above 20 states, else 1. The
+      coach (66 states) takes the same 116 steps to 160 m/s with 3 or 10 (182 s against
+      335 s with 1: most of its steps below 150 m/s converge with one Jacobian at the
+      largest step allowed); coach-3d (114 states), whose arclength grows with the orbits
+      pressed onto the flanges, reaches 160 m/s in 193 steps with 10 and stops at
+      140 m/s after 250 with 3 (benchmarks/README.md, `branch_profile.py`).
     - `fold_locator`: how the folds of the hunting branch are located (see
       `continue_cycles`): "auto" takes the secant on the branch's tangent for models of more
       than 20 states (the coach: first derivatives only, a few corrector steps of the run's
@@ -227,7 +229,7 @@ def critical_speeds(
     t0 = time.perf_counter()
     n_states = int(np.shape(h.y)[0])
     if cycle_ds_max == "auto":
-        cycle_ds_max = 3.0 if n_states > 20 else 1.0
+        cycle_ds_max = 10.0 if n_states > 20 else 1.0
     cb = continue_cycles(f, h, params, where, p_span=(v_lo, v_hi), flow=flow,
                          amplitude=amplitude, max_steps=max_steps_cycles,
                          ds_max=float(cycle_ds_max),
