@@ -425,7 +425,11 @@ class _NoiseWatch:
     or on the Newton step that the bordered Jacobian makes of the noise (its smallest
     singular value, 1e-3 there, magnifies the noise in the step), stopped that run at
     123.4 m/s.) At most one measurement
-    every 10 steps; it compiles one residual, and only when a stall is suspected.
+    every 10 steps; it compiles one residual, and only when a stall is suspected. It
+    measures on the step's own problem: on a frozen step grid (`frozen_grid`, the default
+    above 20 states) the noise is round-off (1e-13 to 8e-13 along the coach's branch,
+    benchmarks/residual_noise.py) and the watch does not stop the run; coach-3d's default
+    run now passes 124.7 m/s.
     """
 
     def __init__(self, problem, alg: PALC, ds_max: float, user=None):
@@ -488,7 +492,9 @@ def corrector_tolerance(n: int) -> float:
     where a 1e-9 test makes convergence a matter of chance: the branch crawled through
     153-157 m/s in 150 steps of 0.02-0.3, against 60 steps for 153-159 m/s with 1e-8.
     Newton's closing iteration still polishes each point quadratically where the noise
-    allows it, so accuracy is lost only where the flow could not deliver it anyway.
+    allows it, so accuracy is lost only where the flow could not deliver it anyway. (On a
+    frozen step grid, the default above 20 states, the residual has no such noise; the
+    tolerance stays at 1e-8, and Newton's closing iteration polishes each point beyond it.)
     """
     return 1e-9 if n <= 20 else 1e-8
 
