@@ -248,7 +248,7 @@ def test_collocation_bad_input():
 # -- the noise watch of shooting runs (a collocation residual has no integration noise) -----
 
 
-class _NoisyLinear(eqx.Module):
+class _NoisyLinear(rj.AbstractContinuationProblem):
     """`G(u, p) = A u - p b + eps sin(1e15 sum u)`: a residual with noise of size `eps`
     under perturbations of `u` at 1e-14, as an adaptive integration has."""
 
