@@ -53,6 +53,9 @@ def main():
                          "times this factor (overrides --jacobian-flow)")
     ap.add_argument("--cycle-ds-max", type=float, default=None,
                     help="critical_speeds' cycle_ds_max (default: its own, \"auto\")")
+    ap.add_argument("--rtol", type=float, default=None,
+                    help="the shooting flow's rtol (Tsit5; atol = rtol / 100); default: "
+                         "critical_speeds' flow, rtol 1e-10")
     ap.add_argument("--tag", default="")
     args = ap.parse_args()
     store = args.kernel_store or tempfile.mkdtemp(prefix="rj-kernels-")
@@ -82,7 +85,13 @@ def main():
         flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)  # critical_speeds' default
         jacobian_flow = dataclasses.replace(flow, rtol=flow.rtol * args.jacobian_loosen,
                                             atol=flow.atol * args.jacobian_loosen)
+    shooting_flow = None
+    if args.rtol is not None:
+        import diffrax as dfx
+
+        shooting_flow = rj.Flow(dfx.Tsit5(), rtol=args.rtol, atol=args.rtol / 100)
     res = rj.critical_speeds(model, v_range=tuple(args.v_range), max_steps_cycles=args.max_steps,
+                             flow=shooting_flow,
                              callback=callback, jacobian_flow=jacobian_flow,
                              cycle_ds_max=args.cycle_ds_max or "auto",
                              jacobian_sparsity=None if args.jacobian_sparsity == "none" else "auto")
@@ -97,6 +106,7 @@ def main():
     summary = {
         "model": args.model, "n_states": model.n_states, "v_range": list(args.v_range),
         "jacobian_flow": args.jacobian_flow, "jacobian_loosen": args.jacobian_loosen,
+        "rtol": args.rtol,
         "jacobian_sparsity": args.jacobian_sparsity,
         "jacobian_sparsity_used": diag["cycles"].get("jacobian_sparsity"),
         "cycle_ds_max": args.cycle_ds_max,
