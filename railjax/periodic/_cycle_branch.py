@@ -439,7 +439,7 @@ class _NoiseWatch:
         self.since = 10
         self.noise = None  # the measured residual noise, relative to the corrector's atol
         self.stopped = False
-        self._residual = None
+        self._freeze = self._residual = None  # compiled on the first measurement
 
     def __call__(self, state) -> bool:
         if self.user is not None and self.user(state):
@@ -461,7 +461,7 @@ class _NoiseWatch:
 
     def measure(self, state) -> float:
         """The residual's noise at `state`, relative to the corrector's `atol`."""
-        if self._residual is None:
+        if self._freeze is None:
             self._freeze = eqx.filter_jit(lambda pr, u, p: pr.freeze(u, p))
             self._residual = eqx.filter_jit(lambda pr, u, p: pr.residual(u, p))
         u, p = jnp.asarray(state.u), jnp.asarray(state.p)
