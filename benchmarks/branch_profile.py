@@ -56,11 +56,19 @@ def main():
     ap.add_argument("--rtol", type=float, default=None,
                     help="the shooting flow's rtol (Tsit5; atol = rtol / 100); default: "
                          "critical_speeds' flow, rtol 1e-10")
+    ap.add_argument("--refresh", action="store_true",
+                    help="the cycle corrector's chord restarts once with a fresh Jacobian "
+                         "(`Chord(refresh=True)`) before Newton's fallback")
     ap.add_argument("--tag", default="")
     args = ap.parse_args()
     store = args.kernel_store or tempfile.mkdtemp(prefix="rj-kernels-")
     os.environ.setdefault("RAILJAX_KERNEL_KEY", os.path.join(store, "key"))
     rj.use_kernel_store(store)  # as the command line does
+    if args.refresh:
+        from railjax.continuation import Chord
+        from railjax.periodic import CycleProblem
+
+        CycleProblem.corrector_jacobian = lambda self: Chord(refresh=True)
     load0 = os.getloadavg()
     model = rj.vehicles.load(args.model)
     steps = []

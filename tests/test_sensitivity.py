@@ -43,6 +43,19 @@ def test_colouring_of_simple_patterns():
         jac = np.where(pat, rng.standard_normal(pat.shape), 0.0)
         np.testing.assert_allclose(sp.decompress(jnp.asarray(jac @ sp.seeds().T)), jac,
                                    rtol=0, atol=1e-15)
+        # The row-compressed product `J @ phi` without `J`, against numpy's dense one.
+        phi = rng.standard_normal((40, 41))
+        assert 2 * sp.max_row_nonzeros <= 40  # the sparse path, not the dense fallback
+        np.testing.assert_allclose(sp.matmul(jnp.asarray(jac @ sp.seeds().T), jnp.asarray(phi)),
+                                   jac @ phi, rtol=0, atol=1e-13)
+    # A row denser than half the columns takes the dense product: the same numbers.
+    dense_row = np.eye(6, dtype=bool)
+    dense_row[2] = True
+    sp = JacobianSparsity(dense_row)
+    jac = np.where(dense_row, rng.standard_normal((6, 6)), 0.0)
+    phi = rng.standard_normal((6, 7))
+    np.testing.assert_allclose(sp.matmul(jnp.asarray(jac @ sp.seeds().T), jnp.asarray(phi)),
+                               jac @ phi, rtol=0, atol=1e-13)
     assert JacobianSparsity(tri) == JacobianSparsity(tri.copy())
     assert hash(JacobianSparsity(tri)) == hash(JacobianSparsity(tri.copy()))
     with pytest.raises(ValueError, match="square"):

@@ -90,6 +90,42 @@ class JacobianSparsity:
         s[self.colors, np.arange(self.n)] = 1.0
         return s
 
+    @property
+    def max_row_nonzeros(self) -> int:
+        return int(self.pattern.sum(axis=1).max())
+
+    def _slots(self):
+        """Per row, its nonzero columns and their colours, padded to `max_row_nonzeros`
+        (`(n, r)` each, and a 0/1 mask): the row-compressed (ELL) layout of the pattern."""
+        r = self.max_row_nonzeros
+        cols = np.zeros((self.n, r), dtype=np.int32)
+        mask = np.zeros((self.n, r))
+        for i in range(self.n):
+            js = np.nonzero(self.pattern[i])[0]
+            cols[i, : js.size] = js
+            mask[i, : js.size] = 1.0
+        return cols, self.colors[cols].astype(np.int32), mask
+
+    def matmul(self, compressed: Array, phi: Array) -> Array:
+        """`J @ phi` from `compressed = J @ seeds().T` `(n, num_colors)`, without forming `J`.
+
+        Row `i` of `J` has its entries at the columns of row `i` of the pattern, each read
+        from `compressed` at its column's colour; the product gathers the rows of `phi` at
+        those columns, `nonzeros x phi.shape[1]` multiply-adds instead of `n^2 phi.shape[1]`
+        (114-state coach-3d: 815 of 12996 entries, at most 22 a row). Patterns with a row
+        denser than half the columns take the dense product.
+        """
+        r = self.max_row_nonzeros
+        if 2 * r > self.n:
+            return self.decompress(compressed) @ phi
+        cols, colors, mask = self._slots()
+        rows = np.arange(self.n)[:, None]
+        values = compressed[rows, colors] * jnp.asarray(mask, dtype=compressed.dtype)
+        out = values[:, 0, None] * phi[cols[:, 0]]
+        for k in range(1, r):
+            out = out + values[:, k, None] * phi[cols[:, k]]
+        return out
+
     def decompress(self, compressed: Array) -> Array:
         """The dense `(n, n)` Jacobian from `compressed = J @ seeds().T` `(n, num_colors)`."""
         # `compressed @ seeds()` puts `compressed[i, colors[j]]` at `(i, j)`; a matrix product
@@ -201,8 +237,7 @@ def variational_flow(
         dps = jnp.concatenate([jnp.zeros((k,), y.dtype), jnp.ones((1,), y.dtype)])
         fy, lin = jax.vmap(lambda dy, dp: jax.jvp(g, (y, p), (dy, dp)), out_axes=(None, 0))(
             dys, dps)
-        jac = sparsity.decompress(lin[:k].T)
-        dphi = jac @ phi
+        dphi = sparsity.matmul(lin[:k].T, phi)
         dphi = dphi.at[:, n].add(lin[k])
         return fy, dphi
 
