@@ -7,7 +7,8 @@ period of that mode, as in `scale.py`): the sparsity of the vector field's Jacob
 `continue_cycles(jacobian_sparsity="auto")` does it), its colouring, and the cost of one
 `CycleProblem.residual_and_jacobian` (residual at rtol 1e-10, Jacobian at the "auto"
 Jacobian flow, rtol 1e-8: what the corrector evaluates once per branch point) with the
-dense `jacfwd` path and with the coloured variational equations; warm medians, first call
+dense `jacfwd` path and with the coloured variational equations (`J @ Phi` from the
+row-compressed pattern, and by forming `J` as before 2026-12-22); warm medians, first call
 (compilation) separately, and the largest difference between the two Jacobians.
 
     python benchmarks/variational.py                       # -> results/variational.json
@@ -36,9 +37,29 @@ from _bench import hunting_start, v_lin  # noqa: E402
 
 import railjax as rj  # noqa: E402
 from railjax.continuation._problem import StableLens  # noqa: E402
-from railjax.periodic import CycleProblem, PoincareSection, detect_sparsity  # noqa: E402
+from railjax.periodic import (  # noqa: E402
+    CycleProblem,
+    JacobianSparsity,
+    PoincareSection,
+    detect_sparsity,
+)
 
 HERE = pathlib.Path(__file__).parent
+
+
+class DenseProduct(JacobianSparsity):
+    """The colouring of `JacobianSparsity`, `J @ Phi` by forming `J` (before 2026-12-22)."""
+
+    def matmul(self, compressed, phi):
+        return self.decompress(compressed) @ phi
+
+    # A static field of the jitted problem: compare unequal to the plain pattern, so that
+    # the two variants compile two programs.
+    def __eq__(self, other):
+        return type(other) is DenseProduct and super().__eq__(other)
+
+    def __hash__(self):
+        return hash(("dense product", super().__hash__()))
 
 
 def measure(name, repeats):
@@ -62,7 +83,9 @@ def measure(name, repeats):
            "colors": sp.num_colors, "detect_s": t_detect,
            "tangents_dense": n + 2, "tangents_coloured": sp.num_colors + 1}
     jacs = {}
-    for label, sparsity in (("coloured", sp), ("dense", None)):
+    variants = (("coloured", sp), ("coloured_dense_product", DenseProduct(sp.pattern)),
+                ("dense", None))
+    for label, sparsity in variants:
         prob = CycleProblem(f, params, StableLens(model.speed), section, flow,
                             jacobian_flow=jflow, jacobian_sparsity=sparsity)
         t0 = time.perf_counter()
@@ -76,9 +99,11 @@ def measure(name, repeats):
         jacs[label] = np.asarray(out[1])
         row[f"{label}_first_s"] = first
         row[f"{label}_s"] = float(np.median(times))
-        print(f"{name:12s} n={n:3d} {label:8s} first {first:7.2f} s  median "
+        print(f"{name:12s} n={n:3d} {label:22s} first {first:7.2f} s  median "
               f"{row[f'{label}_s']:7.3f} s", flush=True)
     row["ratio_dense_over_coloured"] = row["dense_s"] / row["coloured_s"]
+    row["ratio_dense_product_over_sparse"] = row["coloured_dense_product_s"] / row["coloured_s"]
+    row["max_row_nonzeros"] = sp.max_row_nonzeros
     row["max_abs_difference"] = float(np.max(np.abs(jacs["coloured"] - jacs["dense"])))
     row["max_abs_jacobian"] = float(np.max(np.abs(jacs["dense"])))
     print(f"{name:12s} colours {sp.num_colors} of {n}, dense/coloured "
