@@ -916,7 +916,10 @@ def continue_cycles(
       states (`corrector_tolerance`: a large model's shooting residual can carry 1e-9 of
       integration noise).
     - `u_scale`, `p_scale`: arclength scaling (defaults: ten times the start cycle's
-      amplitude, a tenth of `p_span`).
+      amplitude, a tenth of `p_span`). From a Hopf point the amplitude is that of the first
+      cycle tried (the nominal one), also when a smaller retry is the one that converges:
+      the unit measures the branch ahead, not the retry (train-2 crawled towards a fold at
+      93.5 m/s in steps of 0.004 in the unit of its retry, 7x smaller; `benchmarks/README.md`).
     - `events`: the special points to detect.
     - `locate`: which detected points are located: "all" (default), a tuple of kinds, or
       "lowest_fold" (only the fold of lowest `p`: a nonlinear critical speed, at the cost of
@@ -1012,7 +1015,7 @@ def continue_cycles(
                                                _sample_states(base), n_states))
         return sparsity_cache[0]
 
-    def attempt(amplitude):
+    def attempt(amplitude, scale_amplitude=None):
         if isinstance(start, Cycle):
             s0, t0 = start.y0, start.period
             sec = start.section if section is None else section
@@ -1028,6 +1031,8 @@ def continue_cycles(
             sec = hop_section if section is None else section
             side = side if direction is None else direction
             amp0 = float(np.max(np.abs(np.asarray(s0) - np.asarray(start.y)))) or 1.0
+        if scale_amplitude is not None:
+            amp0 = scale_amplitude
         sec.check_index(int(np.shape(s0)[0]))
         u0 = jnp.asarray(np.concatenate([np.asarray(s0, dtype=float),
                                          np.asarray(t0, dtype=float).reshape(1)]))
@@ -1065,14 +1070,16 @@ def continue_cycles(
                                progress=progress, tangent=tangent, checkpoint=checkpoint)
         if isinstance(watch, _NoiseWatch) and watch.stopped:
             raw = eqx.tree_at(lambda r: r.result, raw, RESULTS.noise_floor)
-        return raw, problem, alg, sec, u0, p0, nominal
+        return raw, problem, alg, sec, u0, p0, nominal, amp0
 
-    raw, problem, algorithm, section, u0, p0, nominal = attempt(amplitude)
+    raw, problem, algorithm, section, u0, p0, nominal, amp_first = attempt(amplitude)
     if int(raw.num_points) == 0 and isinstance(start, SpecialPoint) and amplitude is None:
         # The default first cycle may lie where the normal form no longer holds (no
-        # Lyapunov coefficient, or an early flange contact): try smaller ones.
+        # Lyapunov coefficient, or an early flange contact): try smaller ones, in the
+        # arclength unit of the first.
         for factor in (0.1, 0.01):
-            raw, problem, algorithm, section, u0, p0, _ = attempt(factor * nominal)
+            raw, problem, algorithm, section, u0, p0, _, _ = attempt(factor * nominal,
+                                                                   amp_first)
             if int(raw.num_points) > 0:
                 break
     k = int(raw.num_points)
