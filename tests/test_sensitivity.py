@@ -56,6 +56,8 @@ def test_colouring_of_simple_patterns():
     phi = rng.standard_normal((6, 7))
     np.testing.assert_allclose(sp.matmul(jnp.asarray(jac @ sp.seeds().T), jnp.asarray(phi)),
                                jac @ phi, rtol=0, atol=1e-13)
+    empty = JacobianSparsity(np.zeros((3, 3), dtype=bool))  # a field independent of y
+    assert np.all(np.asarray(empty.matmul(jnp.zeros((3, 1)), jnp.ones((3, 4)))) == 0.0)
     assert JacobianSparsity(tri) == JacobianSparsity(tri.copy())
     assert hash(JacobianSparsity(tri)) == hash(JacobianSparsity(tri.copy()))
     with pytest.raises(ValueError, match="square"):

@@ -116,6 +116,8 @@ class JacobianSparsity:
         denser than half the columns take the dense product.
         """
         r = self.max_row_nonzeros
+        if r == 0:
+            return jnp.zeros_like(phi)
         if 2 * r > self.n:
             return self.decompress(compressed) @ phi
         cols, colors, mask = self._slots()
