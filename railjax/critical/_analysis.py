@@ -149,8 +149,9 @@ def critical_speeds(
       coach (66 states) takes the same 116 steps to 160 m/s with 3 or 10 (182 s against
       335 s with 1: most of its steps below 150 m/s converge with one Jacobian at the
       largest step allowed); coach-3d (114 states), whose arclength grows with the orbits
-      pressed onto the flanges, reaches 160 m/s in 193 steps with 10 and stops at
-      140 m/s after 250 with 3 (benchmarks/README.md, `branch_profile.py`).
+      pressed onto the flanges, reaches 160 m/s in 193 steps with 10 (174 with the
+      arclength unit of `continue_cycles`' nominal first cycle) and stops at 140 m/s
+      after 250 with 3 (benchmarks/README.md, `branch_profile.py`).
     - `fold_locator`: how the folds of the hunting branch are located (see
       `continue_cycles`): "auto" takes the secant on the branch's tangent for models of more
       than 20 states (the coach: first derivatives only, a few corrector steps of the run's

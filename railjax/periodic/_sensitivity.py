@@ -63,6 +63,7 @@ class JacobianSparsity:
         self.pattern.setflags(write=False)
         self.colors = _greedy_colors(pattern)
         self.colors.setflags(write=False)
+        self._ell = None  # the row-compressed layout, built on the first `matmul`
         self._hash = hash((pattern.shape, pattern.tobytes()))
 
     @property
@@ -96,7 +97,10 @@ class JacobianSparsity:
 
     def _slots(self):
         """Per row, its nonzero columns and their colours, padded to `max_row_nonzeros`
-        (`(n, r)` each, and a 0/1 mask): the row-compressed (ELL) layout of the pattern."""
+        (`(n, r)` each, and a 0/1 mask): the row-compressed (ELL) layout of the pattern,
+        built once (the pattern is immutable)."""
+        if self._ell is not None:
+            return self._ell
         r = self.max_row_nonzeros
         cols = np.zeros((self.n, r), dtype=np.int32)
         mask = np.zeros((self.n, r))
@@ -104,7 +108,8 @@ class JacobianSparsity:
             js = np.nonzero(self.pattern[i])[0]
             cols[i, : js.size] = js
             mask[i, : js.size] = 1.0
-        return cols, self.colors[cols].astype(np.int32), mask
+        self._ell = (cols, self.colors[cols].astype(np.int32), mask)
+        return self._ell
 
     def matmul(self, compressed: Array, phi: Array) -> Array:
         """`J @ phi` from `compressed = J @ seeds().T` `(n, num_colors)`, without forming `J`.
