@@ -59,6 +59,8 @@ def main():
     ap.add_argument("--refresh", action="store_true",
                     help="the cycle corrector's chord restarts once with a fresh Jacobian "
                          "(`Chord(refresh=True)`) before Newton's fallback")
+    ap.add_argument("--no-curvature", action="store_true",
+                    help="the tangent predictor only (`PALC(curvature=False)`), as before v19")
     ap.add_argument("--tag", default="")
     args = ap.parse_args()
     store = args.kernel_store or tempfile.mkdtemp(prefix="rj-kernels-")
@@ -69,6 +71,16 @@ def main():
         from railjax.periodic import CycleProblem
 
         CycleProblem.corrector_jacobian = lambda self: Chord(refresh=True)
+    if args.no_curvature:
+        from railjax.continuation import _palc
+
+        init = _palc.PALC.__init__
+
+        def tangent_only(self, *a, **kw):
+            kw.setdefault("curvature", False)
+            init(self, *a, **kw)
+
+        _palc.PALC.__init__ = tangent_only
     load0 = os.getloadavg()
     model = rj.vehicles.load(args.model)
     steps = []
@@ -117,7 +129,7 @@ def main():
         "rtol": args.rtol,
         "jacobian_sparsity": args.jacobian_sparsity,
         "jacobian_sparsity_used": diag["cycles"].get("jacobian_sparsity"),
-        "cycle_ds_max": args.cycle_ds_max,
+        "cycle_ds_max": args.cycle_ds_max, "curvature": not args.no_curvature,
         "result": str(res.result),
         "cycle_result": diag["cycles"]["result"], "p_last": steps[-1]["p"] if steps else None,
         "v_lin": float(res.v_lin), "v_nlin": float(res.v_nlin),

@@ -91,6 +91,55 @@ def test_variational_flow_is_the_matrix_exponential():
     np.testing.assert_allclose(dp, 1.3 * a @ e @ np.asarray(y0), rtol=0, atol=1e-10)
 
 
+def test_variational_flow_on_a_coarser_frozen_grid():
+    # The same linear field: on the adaptive flow's own grid the variational equations
+    # give its adaptive result; on that 1e-10 grid with every 2.5th step end kept
+    # (`coarser_grid`, the stride `jacobian_stride_for` picks for 100x looser) the error
+    # is about that of the adaptive flow at 100x the tolerance, not the fine grid's.
+    from railjax.periodic._cycle_branch import jacobian_stride_for
+    from railjax.periodic._shooting import coarser_grid
+
+    n = 25
+    a = _sparse_matrix(n, 0)
+    y0 = jnp.asarray(np.random.default_rng(1).standard_normal(n))
+    params = {"p": jnp.asarray(0.7), "a": jnp.asarray(a)}
+
+    def f(t, y, par):
+        return par["p"] * (par["a"] @ y)
+
+    sp = JacobianSparsity(a != 0)
+    t1 = jnp.asarray(1.3)
+    fine = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12, max_steps=4096)
+    loose = rj.Flow(dfx.Tsit5(), rtol=1e-8, atol=1e-10, max_steps=4096)
+    stride = jacobian_stride_for(fine, loose)
+    assert stride == pytest.approx(100 ** 0.2, rel=1e-12)
+    assert jacobian_stride_for(fine, fine) is None
+    assert jacobian_stride_for(fine, rj.Flow(dfx.Dopri8(), rtol=1e-8, atol=1e-10)) is None
+    e = scipy.linalg.expm(0.7 * 1.3 * a)
+    where = lambda q: q["p"]  # noqa: E731
+    grid = fine.step_grid(f, y0, params, t1)
+    n_fine = int(jnp.sum(grid < 1.0))
+    coarse = coarser_grid(grid, stride)
+    n_coarse = int(jnp.sum(coarse < 1.0))
+    assert coarse.shape == grid.shape and float(coarse[n_coarse]) == 1.0
+    assert abs(n_coarse - n_fine / stride) <= 1.5
+    np.testing.assert_array_equal(np.asarray(coarse[:4]),
+                                  np.asarray(grid)[[0, 3, 5, 8]])  # round(2.51 k)
+
+    def phi(flow, g=None):
+        return np.asarray(jax.jit(lambda y: variational_flow(flow, f, y, params, where, t1,
+                                                             sp, grid=g)[1])(y0))
+
+    np.testing.assert_allclose(phi(fine, grid), phi(fine), rtol=0, atol=1e-13)
+    err_fine = np.max(np.abs(phi(fine, grid) - e))
+    err_coarse = np.max(np.abs(phi(fine, coarse) - e))
+    err_loose = np.max(np.abs(phi(loose) - e))
+    assert err_fine < err_coarse < 10 * err_loose
+    assert err_coarse > 10 * err_fine
+    # A failed grid (NaN) gives NaN, as a failed adaptive flow does.
+    assert np.all(np.isnan(phi(fine, jnp.full_like(grid, jnp.nan))))
+
+
 def forced_field(t, y, params):
     """The subcritical normal form driving 20 decaying states (block lower triangular).
 

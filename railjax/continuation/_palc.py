@@ -1,8 +1,10 @@
 """Pseudo-arclength continuation (PALC): one predictor-corrector step as a pure function.
 
-The state lives in `z = (u, p)`. A step predicts along the unit tangent `tau`,
-`z_pred = z + ds tau`, and corrects on the hyperplane `<tau, z - z_pred>_W = 0` with a Newton
-root find (Keller 1977; Seydel 2010, sec. 4.4). The tangent at the new point solves the bordered
+The state lives in `z = (u, p)`. A step predicts along the unit tangent `tau` and the
+branch's curvature `kappa` (the change of the tangent over the last step, divided by its
+length), `z_pred = z + ds tau + ds^2 kappa / 2`, and corrects on the hyperplane
+`<tau, z - z_pred>_W = 0` with a Newton root find (Keller 1977; Seydel 2010, sec. 4.4). The
+tangent at the new point solves the bordered
 system `[G_z; (W tau)^T] tau_new = [0; 1]`, which keeps the orientation through folds. The inner
 product is weighted, `<a, b>_W = a_u . b_u / u_scale^2 + a_p b_p / p_scale^2`, so that states in
 millimetres and a speed in metres per second can share one arclength.
@@ -39,6 +41,7 @@ class ContinuationState(eqx.Module):
     u: Float[Array, " m"]
     p: Float[Array, ""]
     tau: Float[Array, " m+1"]  # unit tangent in the weighted norm
+    kappa: Float[Array, " m+1"]  # d tau / ds from the last accepted step (0: none yet)
     ds: Float[Array, ""]  # signed next step length
     jac: Float[Array, "m m+1"]  # [G_u | G_p] at (u, p)
     observed: PyTree
@@ -79,6 +82,14 @@ class PALC(eqx.Module):
     - `max_growth`: a corrector whose Newton step grows more than this factor from one
       iteration to the next has diverged: the step fails at once (and is shrunk) instead
       of spending its remaining iterations (`None`: no such test).
+    - `curvature`: predict with the branch's curvature as well as its tangent (default
+      `True`): `z + ds tau + ds^2 kappa / 2`, `kappa = (tau_k - tau_{k-1}) / ds_{k-1}` from
+      the last accepted step, a second-order Taylor predictor at no cost (the tangents are
+      there). Its error is `O(ds^3)` against the tangent predictor's `O(ds^2)`: fewer
+      corrector iterations, and with the Newton-count step rule longer steps. The term is
+      capped at `|ds| / 4` (weighted norm) and is zero on the first step, after a start
+      from a given point and where the last tangent is not finite; `False` is the plain
+      tangent predictor.
     - `stall_ratio`: a corrector that makes no progress has failed too: from its third
       iteration on, a Newton iteration in which neither the step nor the residual shrinks
       below `stall_ratio` times the previous one ends the step (`None`: no such test; see
@@ -98,6 +109,7 @@ class PALC(eqx.Module):
     jacobian_rule: FullNewton | Chord | None = None
     max_growth: float | None = 10.0
     stall_ratio: float | None = 0.5
+    curvature: bool = True
 
     def __check_init__(self):
         if self.u_scale <= 0 or self.p_scale <= 0:
@@ -205,6 +217,7 @@ class PALC(eqx.Module):
             u=u0,
             p=p0,
             tau=tau,
+            kappa=jnp.zeros((m + 1,), dtype),
             ds=jnp.zeros((), dtype),
             jac=jac,
             observed=observed,
@@ -232,6 +245,12 @@ class PALC(eqx.Module):
         w = self.weights(m, dtype)
         z = jnp.concatenate([state.u, state.p[None]])
         z_pred = z + state.ds * state.tau
+        if self.curvature:
+            bend = 0.5 * state.ds**2 * state.kappa
+            size = jnp.sqrt(jnp.sum(w * bend * bend))
+            cap = 0.25 * jnp.abs(state.ds)
+            bend = bend * jnp.minimum(1.0, cap / jnp.maximum(size, 1e-300))
+            z_pred = z_pred + jnp.where(jnp.all(jnp.isfinite(bend)), bend, 0.0)
         wtau = w * state.tau
         # One problem for the whole step (a shooting problem's frozen step grid).
         problem = problem.freeze(z_pred[:m], z_pred[m])
@@ -299,6 +318,7 @@ class PALC(eqx.Module):
             sol.converged
             & finite_z
             & (first | (dist <= self.max_correction * jnp.abs(state.ds) + 1e-12))
+            & (first | problem.admissible(z_new[:m], z_new[m], state.u, state.p))
         )
         u_new, p_new = z_new[:m], z_new[m]
         # Evaluate the new point's Jacobian, tangent and spectrum; discarded if not ok.
@@ -349,10 +369,14 @@ class PALC(eqx.Module):
         retry = first & ~ok & finite_z & ~wild
         u_keep = jnp.where(retry, u_new, state.u)
         p_keep = jnp.where(retry, p_new, state.p)
+        # The curvature for the next predictor: the tangent's change over this step.
+        kappa = jnp.where(first | (state.ds == 0), 0.0,
+                          (tau - state.tau) / jnp.where(state.ds == 0, 1.0, state.ds))
         return ContinuationState(
             u=pick(u_new, u_keep),
             p=jnp.where(ok, p_new, p_keep),
             tau=pick(tau, state.tau),
+            kappa=pick(kappa, state.kappa),
             ds=ds_next,
             jac=pick(jac, state.jac),
             observed=pick(observed, state.observed),

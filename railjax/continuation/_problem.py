@@ -111,6 +111,15 @@ class AbstractContinuationProblem(eqx.Module):
         del u, p
         return self
 
+    def admissible(self, u: Array, p: Array, u_prev: Array, p_prev: Array) -> Array:
+        """Whether a corrected point `(u, p)` may follow the accepted point `(u_prev,
+        p_prev)` on the branch (a boolean array); default: always. A problem whose residual
+        has solutions that are not on the branch (a shooting residual vanishes at an
+        equilibrium on the section for any period) rejects a step that lands on one: the
+        step is then shrunk, as after a failed correction."""
+        del u, p, u_prev, p_prev
+        return jnp.asarray(True)
+
     def observe(self, u: Array, p: Array, jac_u: Array):
         """Per-point data (a PyTree of arrays) stored along the branch. Default: nothing."""
         del u, p, jac_u

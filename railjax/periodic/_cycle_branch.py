@@ -333,6 +333,23 @@ def jacobian_flow_for(jacobian_flow, flow: Flow, n: int) -> Flow | None:
     return jacobian_flow
 
 
+def jacobian_stride_for(flow: Flow, jacobian_flow: Flow | None) -> float | None:
+    """`CycleProblem.jacobian_stride` for a frozen grid: the step-length ratio at which
+    `flow`'s solver has the error of `jacobian_flow`'s looser tolerance, `None` where the
+    two do not compare (another solver or controller, not looser, not explicit)."""
+    if jacobian_flow is None or type(jacobian_flow.solver) is not type(flow.solver):
+        return None
+    if flow.stepsize_controller is not None or jacobian_flow.stepsize_controller is not None:
+        return None
+    if not isinstance(flow.solver, dfx.AbstractERK):
+        return None
+    ratio = min(jacobian_flow.rtol / flow.rtol, jacobian_flow.atol / flow.atol)
+    if not ratio > 1.0:
+        return None
+    order = flow.solver.order(dfx.ODETerm(lambda t, y, args: y))
+    return float(ratio ** (1.0 / order))
+
+
 def method_for(method):
     """The discretisation of `continue_cycles(method=...)`: `None` for single shooting
     ("shooting"), a `Collocation` for "collocation" (its defaults) or as given."""
@@ -703,12 +720,13 @@ def _evaluate(problem, alg, u, p, tau, p_span, max_steps, near=None, reach=None)
     # The step predicts `z + ds tau`: start `ds` behind the point so that it predicts it.
     z = np.concatenate([np.asarray(u, dtype=float), np.asarray(p, dtype=float).reshape(1)])
     z = z - ds * tau
+    # No curvature: the step predicts exactly `(u, p)`.
     state = eqx.tree_at(
-        lambda s: (s.u, s.p, s.tau, s.ds, s.num_fail, s.done, s.first),
+        lambda s: (s.u, s.p, s.tau, s.kappa, s.ds, s.num_fail, s.done, s.first),
         near,
         (jnp.asarray(z[:m]), jnp.asarray(np.float64(z[m])), jnp.asarray(tau),
-         jnp.asarray(np.float64(ds)), jnp.zeros((), jnp.int32), jnp.asarray(False),
-         jnp.asarray(False)),
+         jnp.zeros_like(near.kappa), jnp.asarray(np.float64(ds)), jnp.zeros((), jnp.int32),
+         jnp.asarray(False), jnp.asarray(False)),
     )
     return _step(problem, alg, state, p_span, max_steps)
 
@@ -951,7 +969,12 @@ def continue_cycles(
       a round-off perturbation changes its steps, which on large models in flange
       contact reaches the corrector's tolerance (the corrector then converges by chance
       and the step length collapses); on a frozen grid the residual is smooth and Newton
-      converges to round-off. Shooting only.
+      converges to round-off. Shooting only. With the coloured Jacobians and a
+      `jacobian_flow` of `flow`'s explicit solver at looser tolerances ("auto"), the
+      Jacobians are integrated on that grid too, every `r`-th step kept
+      (`CycleProblem.jacobian_stride`, `r = 2.5` for 100x with Tsit5): no rejected steps
+      and no step control of their own (coach-3d in flange contact: 0.65x the adaptive
+      Jacobian's time, benchmarks/README.md "v19").
     - `method`: the discretisation of the cycles: "shooting" (default: single shooting on
       the section with `flow`, Schupp's method) or "collocation" (`Collocation()`: Radau
       IIA collocation on a fixed mesh of 16 intervals of degree 6, `CollocationProblem`),
@@ -1001,6 +1024,7 @@ def continue_cycles(
         frozen_grid = n_states > 20
     if not isinstance(frozen_grid, bool):
         raise ValueError(f'frozen_grid must be True, False or "auto", got {frozen_grid!r}')
+    stride = jacobian_stride_for(flow, jacobian_flow) if frozen_grid else None
     sparsity_cache = []
 
     def sparsity(s0, p0):
@@ -1044,7 +1068,7 @@ def continue_cycles(
             problem = CycleProblem(f, par, StableLens(where), sec, flow,
                                    jacobian_flow=jacobian_flow,
                                    jacobian_sparsity=sparsity(s0, p0),
-                                   frozen_grid=frozen_grid)
+                                   frozen_grid=frozen_grid, jacobian_stride=stride)
         else:
             problem = CollocationProblem(f, par, StableLens(where), sec, n_states, scheme)
             u_coll, tangent = _collocation_start(f, start, par, where, scheme, s0, t0, q,

@@ -28,7 +28,7 @@ import numpy as np
 import optimistix as optx
 
 from .._custom_types import Array, Lens, Params, VectorField
-from ._flow import Flow
+from ._flow import Flow, GridSteps
 
 
 class JacobianSparsity:
@@ -217,13 +217,16 @@ def variational_flow(
     where: Lens,
     t1,
     sparsity: JacobianSparsity,
+    grid: Array | None = None,
 ):
     """`(y(t1), dy(t1)/dy0, dy(t1)/dp)` by the variational equations with coloured Jacobians.
 
     `p = where(params)` is the scalar parameter of the last column. `flow.solver` must be
     an explicit Runge-Kutta method (the variational system is integrated with it on the
     primal's steps; an implicit method would need the whole system in its stage solves).
-    Returns all-NaN arrays if the integration failed, as `Flow.flow` does.
+    With `grid` (fractions of `t1`, as `Flow.step_grid` returns them) the steps are
+    `t1 * grid` instead of `flow`'s adaptive ones. Returns all-NaN arrays if the
+    integration failed, as `Flow.flow` does.
     """
     n = y0.shape[0]
     if sparsity.n != n:
@@ -248,20 +251,27 @@ def variational_flow(
         dphi = dphi.at[:, n].add(lin[k])
         return fy, dphi
 
-    controller = flow.controller()
-    if not isinstance(controller, dfx.PIDController):
-        raise ValueError("variational_flow needs a PIDController step-size controller, got "
-                         f"{type(controller).__name__}")
-    # `flow`'s solver, tolerances, adjoint and budget; the error measured on `y` alone.
-    controller = eqx.tree_at(lambda c: c.norm, controller, _y_norm)
+    if grid is None:
+        controller = flow.controller()
+        if not isinstance(controller, dfx.PIDController):
+            raise ValueError("variational_flow needs a PIDController step-size controller, "
+                             f"got {type(controller).__name__}")
+        # `flow`'s solver, tolerances, adjoint and budget; the error measured on `y` alone.
+        controller = eqx.tree_at(lambda c: c.norm, controller, _y_norm)
+        dt0 = flow.dt0
+    else:
+        t1 = jnp.asarray(t1, dtype=y0.dtype)
+        controller, dt0 = GridSteps(t1 * grid), None
     phi0 = jnp.eye(n, n + 1, dtype=y0.dtype)
     sol = dfx.diffeqsolve(
-        dfx.ODETerm(rhs), flow.solver, 0.0, t1, flow.dt0, (y0, phi0),
+        dfx.ODETerm(rhs), flow.solver, 0.0, t1, dt0, (y0, phi0),
         args=(params, p0), saveat=dfx.SaveAt(t1=True), stepsize_controller=controller,
         adjoint=flow.adjoint,
         max_steps=flow.max_steps, throw=False,
     )
     ok = sol.result == dfx.RESULTS.successful
+    if grid is not None:
+        ok = ok & jnp.all(jnp.isfinite(grid))
     y1 = jnp.where(ok, sol.ys[0][-1], jnp.nan)
     phi = jnp.where(ok, sol.ys[1][-1], jnp.nan)
     return y1, phi[:, :n], phi[:, n]

@@ -101,6 +101,15 @@ def orbit_amplitude(
     return jnp.where(ok, amp, jnp.nan)
 
 
+def coarser_grid(grid: Float[Array, " L"], stride: float) -> Float[Array, " L"]:
+    """The step grid `grid` (as `Flow.step_grid` returns it: 0, the step ends, then 1
+    repeated) with only the step ends at `round(k * stride)`, `k = 0, 1, ...`, and the
+    end point kept; the same length, padded with 1. NaN stays NaN."""
+    last = jnp.sum(grid < 1.0)  # the index of the first 1 (the end point)
+    idx = jnp.round(jnp.arange(grid.shape[0]) * stride).astype(jnp.int32)
+    return grid[jnp.minimum(idx, last)]
+
+
 class CycleProblem(AbstractContinuationProblem):
     """Periodic orbits of `f(t, y, params)` by single shooting, in the parameter `where(params)`.
 
@@ -129,6 +138,17 @@ class CycleProblem(AbstractContinuationProblem):
       the derivative of the discrete flow map to O(TOL); they differ by the step sizes'
       sensitivity, which `jacfwd` includes and the variational equations freeze.
 
+    - `frozen_grid`: integrate every residual of a corrector solve on one step sequence,
+      the adaptive steps at the predicted point (`freeze`); see `continue_cycles`.
+    - `jacobian_stride`: with a frozen grid and the variational Jacobians, integrate the
+      Jacobians on that grid with every `jacobian_stride`-th step end kept (a float: the
+      step ends at `round(k * jacobian_stride)`) instead of adaptively in `jacobian_flow`
+      (whose solver they use): no rejected steps, no second step control, and the Jacobian is
+      a smooth function of `(u, p)`. A method whose local error goes as `h^q` (`q` its
+      order: 5 for Tsit5) has, on steps `r` times longer, the error of a tolerance `r^q`
+      looser, so `continue_cycles` takes `r = (jacobian rtol / flow rtol)^(1 / q)`
+      (2.5 for the "auto" 100x).
+
     `observe(u, p, jac_u)` returns `{"multipliers", "period", "amplitude"}`: the Floquet
     multipliers come from the monodromy block of `jac_u` (no extra integration); the amplitude
     costs one integration over a period.
@@ -147,6 +167,7 @@ class CycleProblem(AbstractContinuationProblem):
     jacobian_flow: Flow | None = None
     jacobian_sparsity: JacobianSparsity | None = eqx.field(default=None, static=True)
     frozen_grid: bool = eqx.field(default=False, static=True)
+    jacobian_stride: float | None = eqx.field(default=None, static=True)
     grid: Array | None = None
 
     def params_at(self, p) -> Params:
@@ -182,8 +203,11 @@ class CycleProblem(AbstractContinuationProblem):
         n = s.shape[0]
         par = self.params_at(p)
         flow = self.flow if self.jacobian_flow is None else self.jacobian_flow
+        grid = None
+        if self.grid is not None and self.jacobian_stride is not None:
+            grid = coarser_grid(self.grid, self.jacobian_stride)
         y_t, phi, dy_dp = variational_flow(flow, self.vector_field, s, par, self.where, period,
-                                           self.jacobian_sparsity)
+                                           self.jacobian_sparsity, grid=grid)
         dy_dt = self.vector_field(period, y_t, par)
         dsec = jax.grad(self.section)(s)
         top = jnp.concatenate([phi - jnp.eye(n, dtype=phi.dtype), dy_dt[:, None],
@@ -196,6 +220,15 @@ class CycleProblem(AbstractContinuationProblem):
         else:
             res = self.residual(u, p)
         return res, jac
+
+    def admissible(self, u, p, u_prev, p_prev):
+        """Not an equilibrium: the field's speed at the section point has not fallen below
+        1 % of its value at the previous point in one step (an orbit shrinking onto a Hopf
+        point does so over many steps; a corrector that jumps onto the equilibrium, where
+        the shooting residual vanishes for any period, does so at once)."""
+        speed = jnp.max(jnp.abs(self.vector_field(0.0, u[:-1], self.params_at(p))))
+        before = jnp.max(jnp.abs(self.vector_field(0.0, u_prev[:-1], self.params_at(p_prev))))
+        return speed >= 0.01 * before
 
     def cycle_point(self, u):
         """`(y0, T)`: the orbit's point on the section and its period."""
