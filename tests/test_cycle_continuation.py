@@ -243,3 +243,24 @@ def test_jacobian_flow_argument_is_checked():
     with pytest.raises(ValueError, match="jacobian_flow"):
         rj.continue_cycles(hopf_cartesian, h, params, mu_lens, p_span=(-1.2, -0.02),
                            jacobian_flow="loose")
+
+
+def test_a_shooting_step_onto_the_equilibrium_is_not_admissible():
+    # The shooting residual vanishes at the equilibrium (the origin, on the section v = 0)
+    # for any period: a corrector may converge there. `CycleProblem.admissible` refuses a
+    # point whose field speed fell below 1 % of the previous point's in one step, and
+    # accepts the next cycle of the branch (r of the exact stable cycles at mu = -0.5, -0.6).
+    from railjax.periodic import CycleProblem, PoincareSection
+
+    params = subcritical_params(-0.5)
+    problem = CycleProblem(hopf_cartesian, params, mu_lens,
+                           PoincareSection(index=1, value=0.0, direction=1))
+    a, b = subcritical_cycle(-0.5, "stable"), subcritical_cycle(-0.6, "stable")
+    u_a = jnp.asarray([a["r"], 0.0, a["period"]])
+    u_b = jnp.asarray([b["r"], 0.0, b["period"]])
+    u_eq = jnp.asarray([0.0, 0.0, a["period"]])
+    p_a, p_b = jnp.asarray(-0.5), jnp.asarray(-0.6)
+    assert bool(problem.admissible(u_b, p_b, u_a, p_a))
+    assert not bool(problem.admissible(u_eq, p_b, u_a, p_a))
+    # The equilibrium does solve the shooting residual: the test is what keeps it out.
+    assert float(jnp.max(jnp.abs(problem.residual(u_eq, p_b)))) < 1e-12

@@ -4,10 +4,10 @@ The state lives in `z = (u, p)`. A step predicts along the unit tangent `tau` an
 branch's curvature `kappa` (the change of the tangent over the last step, divided by its
 length), `z_pred = z + ds tau + ds^2 kappa / 2`, and corrects on the hyperplane
 `<tau, z - z_pred>_W = 0` with a Newton root find (Keller 1977; Seydel 2010, sec. 4.4). The
-tangent at the new point solves the bordered
-system `[G_z; (W tau)^T] tau_new = [0; 1]`, which keeps the orientation through folds. The inner
-product is weighted, `<a, b>_W = a_u . b_u / u_scale^2 + a_p b_p / p_scale^2`, so that states in
-millimetres and a speed in metres per second can share one arclength.
+tangent at the new point solves the bordered system `[G_z; (W tau)^T] tau_new = [0; 1]`,
+which keeps the orientation through folds. The inner product is weighted,
+`<a, b>_W = a_u . b_u / u_scale^2 + a_p b_p / p_scale^2`, so that states in millimetres and
+a speed in metres per second can share one arclength.
 
 ??? cite "References"
 
