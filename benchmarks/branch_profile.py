@@ -61,16 +61,20 @@ def main():
                          "(`Chord(refresh=True)`) before Newton's fallback")
     ap.add_argument("--no-curvature", action="store_true",
                     help="the tangent predictor only (`PALC(curvature=False)`), as before v19")
+    ap.add_argument("--no-coarse", action="store_true",
+                    help="the chord on the fine residual only, closed by a Newton iteration "
+                         "(`Chord(coarse=False)`), as before v20")
     ap.add_argument("--tag", default="")
     args = ap.parse_args()
     store = args.kernel_store or tempfile.mkdtemp(prefix="rj-kernels-")
     os.environ.setdefault("RAILJAX_KERNEL_KEY", os.path.join(store, "key"))
     rj.use_kernel_store(store)  # as the command line does
-    if args.refresh:
+    if args.refresh or args.no_coarse:
         from railjax.continuation import Chord
         from railjax.periodic import CycleProblem
 
-        CycleProblem.corrector_jacobian = lambda self: Chord(refresh=True)
+        rule = Chord(refresh=args.refresh, coarse=not args.no_coarse)
+        CycleProblem.corrector_jacobian = lambda self: rule
     if args.no_curvature:
         from railjax.continuation import _palc
 
@@ -94,6 +98,7 @@ def main():
             "ds": float(state.ds),
             "jacobians": int(state.num_newton),
             "residuals": int(state.num_residual),
+            "coarse_residuals": int(state.num_coarse),
         })
 
     jacobian_flow = None if args.jacobian_flow == "same" else "auto"
@@ -130,6 +135,7 @@ def main():
         "jacobian_sparsity": args.jacobian_sparsity,
         "jacobian_sparsity_used": diag["cycles"].get("jacobian_sparsity"),
         "cycle_ds_max": args.cycle_ds_max, "curvature": not args.no_curvature,
+        "coarse": not args.no_coarse, "refresh": args.refresh,
         "result": str(res.result),
         "cycle_result": diag["cycles"]["result"], "p_last": steps[-1]["p"] if steps else None,
         "v_lin": float(res.v_lin), "v_nlin": float(res.v_nlin),
@@ -143,6 +149,7 @@ def main():
         "jacobians_per_accepted_step": float(jac[1:][acc[1:]].mean()),
         "residuals_per_accepted_step": float(resid[1:][acc[1:]].mean()),
         "jacobians_total": int(jac.sum()), "residuals_total": int(resid.sum()),
+        "coarse_residuals_total": int(sum(r["coarse_residuals"] for r in steps)),
         "after_last_step_s": total - t_last,
         "loadavg_start": load0, "loadavg_end": os.getloadavg(),
         "kernel_store": store,

@@ -52,14 +52,18 @@ def test_chord_iteration_flags(broyden):
     assert int(skipped.num_steps) == 0 and not bool(skipped.converged)
 
 
-def _subcritical_branch(rule):
+def _subcritical_branch(rule, curvature=False):
+    # The tangent predictor by default: the test compares the corrector rules, and the
+    # curvature predictor changes the step lengths that the chord's Jacobian must reach
+    # (on this branch 41 steps with 71 Jacobians and 205 residuals, against 44 steps with
+    # 61 Jacobians and 301 residuals on the tangent predictor).
     params = subcritical_params(-0.5)
     eq = rj.continue_equilibria(hopf_cartesian, jnp.zeros(2), params, mu_lens,
                                 p_span=(-0.5, 0.5), ds=0.07, ds_max=0.1)
     (h,) = eq.hopf_points()
     alg = rj.PALC(corrector=optx.Newton(rtol=1e-9, atol=1e-9),
                   stepsize=rj.NewtonCountStepSize(ds=0.1, ds_min=1e-7, ds_max=1.0),
-                  u_scale=0.1, p_scale=0.118, jacobian_rule=rule)
+                  u_scale=0.1, p_scale=0.118, jacobian_rule=rule, curvature=curvature)
     primal = []
 
     def count(state):
@@ -100,6 +104,9 @@ def test_chord_matches_newton_on_exact_cycles():
     assert np.mean(jac_chord) < 1.6 and np.median(jac_chord) == 1
     assert np.mean(jac_newton) > 2.5
     assert np.sum(jac_chord) < 0.5 * np.sum(jac_newton)
+    # With the curvature predictor (PALC's default) the chord lands on them too.
+    curved_cb, _ = _subcritical_branch(Chord(), curvature=True)
+    assert abs(_check_exact(curved_cb).p - f_newton.p) < 1e-9
 
 
 def _fold_field_branch(refresh):

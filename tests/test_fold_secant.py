@@ -62,13 +62,13 @@ def runs(hopf, tmp_path_factory):
     return newton, secant, seen
 
 
-def _check_exact(fold, tol_p=1e-8):
+def _check_exact(fold, tol_p=1e-8, tol_multiplier=1e-4):
     assert fold.converged and fold.result == rj.RESULTS.successful
     assert abs(fold.p - FOLD_P) <= tol_p
     assert fold.precision <= 1e-8
     assert abs(np.hypot(*fold.y0[:2]) - FOLD_R) < 1e-6
     assert abs(fold.period - FOLD_T) < 1e-6
-    assert abs(fold.multiplier - 1.0) < 1e-4
+    assert abs(fold.multiplier - 1.0) < tol_multiplier
 
 
 def test_secant_against_exact_and_fold_system(runs):
@@ -161,7 +161,10 @@ def test_auto_takes_the_secant_on_a_large_problem(monkeypatch):
     cb = rj.continue_cycles(padded_field, h, params, mu_lens, p_span=(-1.2, -0.02), flow=flow,
                             amplitude=0.5, max_steps=45, events=("fold",))
     (fold,) = cb.fold_points()
-    _check_exact(fold)
+    # At the fold the critical multiplier and the trivial one form a Jordan block at 1, so
+    # a monodromy error eps moves them by about sqrt(eps): above 20 states the monodromies
+    # come from the Jacobian flow at rtol 1e-8, sqrt = 1e-4 (here 1.07e-4).
+    _check_exact(fold, tol_multiplier=3 * np.sqrt(1e-8))
     assert np.max(np.abs(fold.y0[2:])) < 1e-8
 
 

@@ -239,3 +239,55 @@ def test_jacobian_sparsity_bad_input():
     with pytest.raises(ValueError, match="for 3 states"):
         rj.continue_cycles(forced_field, cycle, params, lambda q: q["mu"], p_span=(-1.2, -0.2),
                            max_steps=2, jacobian_sparsity=JacobianSparsity(np.eye(3, dtype=bool)))
+
+
+def test_the_coarse_chord_lands_on_the_fine_residual_of_exact_cycles():
+    # 22 states: `continue_cycles` freezes the step grid and takes the coloured Jacobians on
+    # every 2.5th step; `Chord.coarse` then iterates on the shooting residual on that coarse
+    # grid first. The points must still be cycles of the fine flow: the planar radius obeys
+    # (r^2 - 1)^2 = 1 + mu on both branches and the period is 2 pi / (1 + 0.1 r^2).
+    from railjax.periodic._shooting import coarser_grid
+
+    params = subcritical_params(-0.5)
+    mu_lens = lambda q: q["mu"]  # noqa: E731
+    ex, _, y = _forced_cycle(-0.5)
+    cycle = rj.find_cycle(forced_field, y, params, flow=TIGHT, section=SECTION,
+                          period_guess=float(ex["period"]))
+    flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
+    coarse_counts = []
+    cb = rj.continue_cycles(forced_field, cycle, params, mu_lens, p_span=(-1.2, -0.2),
+                            flow=flow, max_steps=16, direction=-1, events=(),
+                            callback=lambda s: coarse_counts.append(int(s.num_coarse)))
+    assert sum(coarse_counts) > 0  # the coarse level was used
+    k = int(cb.num_points)
+    r2 = np.asarray(cb.y0[:k, 0]) ** 2
+    mu = np.asarray(cb.p[:k])
+    assert mu.min() < -0.9  # the run got near the fold
+    # At the fine flow's accuracy: points of the coarse residual alone are 1e-8 off here.
+    np.testing.assert_allclose((r2 - 1.0) ** 2, 1.0 + mu, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.asarray(cb.period[:k]), 2 * np.pi / (1 + 0.1 * r2),
+                               rtol=0, atol=1e-9)
+
+    # The coarse problem is the residual on the Jacobians' grid, and `jacobian_at` is the
+    # Jacobian that `residual_and_jacobian` returns.
+    sp = cb.jacobian_sparsity
+    jflow = rj.Flow(dfx.Tsit5(), rtol=1e-8, atol=1e-10)
+    problem = rj.periodic.CycleProblem(forced_field, params, mu_lens, SECTION, flow,
+                                       jacobian_flow=jflow, jacobian_sparsity=sp,
+                                       frozen_grid=True, jacobian_stride=2.5)
+    u = jnp.concatenate([cycle.y0, cycle.period[None]])
+    p = jnp.asarray(-0.5)
+    frozen = problem.freeze(u, p)
+    assert problem.coarse() is None  # no grid before `freeze`
+    coarse = frozen.coarse()
+    grid = coarser_grid(frozen.grid, 2.5)
+    np.testing.assert_array_equal(np.asarray(coarse.grid), np.asarray(grid))
+    on_grid = flow.flow_on_grid(forced_field, cycle.y0, params, cycle.period, grid)
+    np.testing.assert_allclose(np.asarray(coarse.residual(u, p)[:-1]),
+                               np.asarray(on_grid - cycle.y0), rtol=0, atol=1e-15)
+    # The coarse grid is a looser integration: its residual is small, not round-off.
+    fine_res = float(jnp.max(jnp.abs(frozen.residual(u, p))))
+    coarse_res = float(jnp.max(jnp.abs(coarse.residual(u, p))))
+    assert fine_res < 1e-9 and 1e-12 < coarse_res < 1e-6
+    np.testing.assert_array_equal(np.asarray(frozen.jacobian_at(u, p)),
+                                  np.asarray(frozen.residual_and_jacobian(u, p)[1]))

@@ -189,12 +189,25 @@ class Chord(eqx.Module):
       Newton's method (default `False`: fall back at once). Under `jax.vmap` (a batch of branches
       by `run_continuation_scan`) the refresh is a `lax.cond` on a batched flag, which
       evaluates that Jacobian in every step: pass `refresh=False` there.
+    - `coarse`: where the problem has a coarse level (`problem.coarse()`: a shooting
+      residual on the Jacobians' strided grid, `CycleProblem.jacobian_stride`), iterate on
+      it first and on the problem's own residual from its result, each from the frozen
+      Jacobian (default `True`). The coarse residual costs a fraction of the fine one and the
+      frozen Jacobian is its exact derivative at the previous point; the fine iterations
+      then correct the coarse grid's error, one or two of them. A converged chord's result
+      is then the point (it passed the Cauchy test on the fine residual), and only the
+      Jacobian is evaluated there (`problem.jacobian_at`), not the fine residual that the
+      closing Newton iteration would need as well; a stalled one falls back as above. The
+      step-length rule counts the coarse iterations only (the coarse grid's error, which the
+      fine ones correct, does not shrink with the step).
+      Both paths are a `lax.cond` (under `jax.vmap` each would be evaluated).
     """
 
     max_iterations: int = 10
     max_contraction: float = 0.9
     broyden: bool = True
     refresh: bool = False
+    coarse: bool = True
 
     def __check_init__(self):
         if self.max_iterations < 1:
@@ -205,12 +218,14 @@ class Chord(eqx.Module):
 
 class ChordSolution(eqx.Module):
     """`value` (the last iterate, or the start if the iteration diverged), `num_steps`
-    (residual evaluations), `converged`, `diverged`."""
+    (residual evaluations), `converged`, `diverged`, and `inverse` (Broyden's last
+    approximation of the inverse Jacobian; `(0, 0)` for the plain chord)."""
 
     value: Float[Array, " m"]
     num_steps: Int[Array, ""]
     converged: Bool[Array, ""]
     diverged: Bool[Array, ""]
+    inverse: Float[Array, "k k"]
 
 
 # A chord iteration whose residual falls by this factor is not stopped for its step's rate.
@@ -219,7 +234,8 @@ _RESIDUAL_DROP = 0.1
 
 def chord(fn, z0: Array, lu, *, rtol: float | Scalar, atol: float | Scalar, max_steps: int,
           max_contraction: float, weights: Array, f_atol: float | Scalar | None = None,
-          skip: Bool[Array, ""] | bool = False, broyden: bool = False) -> ChordSolution:
+          skip: Bool[Array, ""] | bool = False, broyden: bool = False,
+          inverse: Array | None = None) -> ChordSolution:
     """The chord iteration `z <- z - J0^{-1} fn(z)` from `z0`; never raises.
 
     **Arguments:**
@@ -237,6 +253,8 @@ def chord(fn, z0: Array, lu, *, rtol: float | Scalar, atol: float | Scalar, max_
     - `broyden`: update the inverse of `J0` by Broyden's rank-one secant rule after every
       iteration ("good" Broyden, Sherman-Morrison form, `O(m^2)` an iteration): still one
       primal residual an iteration, but superlinear instead of linear convergence.
+    - `inverse`: with `broyden`, the start of Broyden's inverse instead of `J0^{-1}` (the
+      `inverse` of an earlier chord on a nearby residual, which keeps its updates).
 
     **Returns:** a `ChordSolution`. `diverged` (a step's rate of at least 1 without a
     tenfold fall of the residual, or a non-finite iterate) resets `value` to `z0`;
@@ -248,7 +266,9 @@ def chord(fn, z0: Array, lu, *, rtol: float | Scalar, atol: float | Scalar, max_
     dtype = z0.dtype
     m = z0.shape[0]
     i32 = jnp.int32
-    if broyden:
+    if broyden and inverse is not None:
+        h0 = jnp.asarray(inverse, dtype)
+    elif broyden:
         h0 = jax.scipy.linalg.lu_solve(lu, jnp.eye(m, dtype=dtype))
     else:
         h0 = jnp.zeros((0, 0), dtype)
@@ -291,6 +311,6 @@ def chord(fn, z0: Array, lu, *, rtol: float | Scalar, atol: float | Scalar, max_
 
     init = (jnp.zeros((), i32), z0, jnp.full((), jnp.inf, dtype), jnp.asarray(False),
             jnp.asarray(False), jnp.asarray(False), h0, jnp.zeros_like(z0), jnp.zeros_like(z0))
-    k, z, _, converged, _, diverged, _, _, _ = jax.lax.while_loop(cond, body, init)
+    k, z, _, converged, _, diverged, h, _, _ = jax.lax.while_loop(cond, body, init)
     return ChordSolution(value=jnp.where(diverged, z0, z), num_steps=k, converged=converged,
-                         diverged=diverged)
+                         diverged=diverged, inverse=h)

@@ -30,7 +30,7 @@ import optimistix as optx
 
 from .._custom_types import Array, Bool, Float, Int, PyTree
 from .._results import RESULTS
-from ._newton import Chord, FullNewton, chord, newton
+from ._newton import Chord, ChordSolution, FullNewton, NewtonSolution, chord, newton
 from ._problem import AbstractContinuationProblem
 from ._stepsize import NewtonCountStepSize
 
@@ -48,6 +48,7 @@ class ContinuationState(eqx.Module):
     tests: Float[Array, "2"]  # (tau_p, scaled det of the bordered Jacobian)
     num_newton: Int[Array, ""]  # Jacobian evaluations (Newton iterations) of the last step
     num_residual: Int[Array, ""]  # primal-only residual evaluations (chord iterations)
+    num_coarse: Int[Array, ""]  # of those, on the problem's coarse level (`Chord.coarse`)
     accepted: Bool[Array, ""]  # did the last step add a point?
     num_fail: Int[Array, ""]  # consecutive failed corrections
     num_steps: Int[Array, ""]  # attempted steps
@@ -224,6 +225,7 @@ class PALC(eqx.Module):
             tests=jnp.zeros((2,), dtype),
             num_newton=jnp.zeros((), i32),
             num_residual=jnp.zeros((), i32),
+            num_coarse=jnp.zeros((), i32),
             accepted=jnp.asarray(False),
             num_fail=jnp.zeros((), i32),
             num_steps=jnp.zeros((), i32),
@@ -267,6 +269,10 @@ class PALC(eqx.Module):
 
         rule = self.rule_for(problem)
         n_refresh = jnp.zeros((), jnp.int32)
+        # The chord's result is taken as the point, with the Jacobian alone evaluated
+        # there, where the problem has a coarse level (see `Chord.coarse`).
+        take_chord = jnp.asarray(False)
+        n_coarse = jnp.zeros((), jnp.int32)
         if isinstance(rule, Chord):
             chord_kw = dict(rtol=self.corrector.rtol, atol=self.corrector.atol,
                             max_steps=rule.max_iterations,
@@ -276,8 +282,36 @@ class PALC(eqx.Module):
             # has none: there the chord is skipped and Newton corrects from the predictor).
             a0 = jnp.concatenate([state.jac, wtau[None, :]], axis=0)
             a0 = jnp.where(first, jnp.eye(m + 1, dtype=dtype), a0)
-            ch = chord(corrector_system, z_pred, jax.scipy.linalg.lu_factor(a0), skip=first,
-                       **chord_kw)
+            lu0 = jax.scipy.linalg.lu_factor(a0)
+            coarse = problem.coarse() if rule.coarse else None
+            if coarse is None:
+                ch = chord(corrector_system, z_pred, lu0, skip=first, **chord_kw)
+                k_chord = ch.num_steps
+            else:
+                def coarse_system(zz):
+                    arc = jnp.dot(wtau, zz - z_pred)
+                    return jnp.concatenate([coarse.residual(zz[:m], zz[m]), arc[None]])
+
+                # On the coarse residual first (the frozen Jacobian is its derivative),
+                # then on the fine one from there. The fine chord starts from the frozen
+                # inverse again, not from Broyden's: the coarse updates fit the inverse
+                # along the coarse iterations' steps only, and the fine correction points
+                # elsewhere (on the coach the carried-over inverse left the fine residual
+                # where it was in a third of the steps, the frozen one converged in 1-2).
+                ch0 = chord(coarse_system, z_pred, lu0, skip=first, **chord_kw)
+                ch1 = chord(corrector_system, ch0.value, lu0, skip=first | ~ch0.converged,
+                            **chord_kw)
+                ch = ChordSolution(
+                    value=jnp.where(ch0.converged, ch1.value, ch0.value),
+                    num_steps=ch0.num_steps + ch1.num_steps,
+                    converged=ch0.converged & ch1.converged,
+                    diverged=ch0.diverged | (ch0.converged & ch1.diverged),
+                    inverse=ch1.inverse)
+                # The fine iterations correct the coarse grid's error, which does not
+                # depend on the step length: the step-length rule sees the coarse count.
+                k_chord = ch0.num_steps
+                n_coarse = ch0.num_steps
+                take_chord = ch.converged & ~first
             z_start, n_residual = ch.value, ch.num_steps
             if rule.refresh:
                 # A stalled chord restarts once from its last iterate with the Jacobian
@@ -292,21 +326,37 @@ class PALC(eqx.Module):
                 z_start = jnp.where(need, ch2.value, z_start)
                 n_residual = n_residual + ch2.num_steps
                 n_refresh = need.astype(jnp.int32)
+                take_chord = take_chord & ~need
             # The step-length rule counts Newton iterations: a converged chord of k
             # iterations counts as ceil(k / 2) (its closing Newton iteration, which only
             # evaluates the new Jacobian, not at all), a fallback or a refreshed chord as
             # the whole chord budget plus its Newton iterations (the refresh included).
-            n_extra = jnp.where(ch.converged, (ch.num_steps + 1) // 2 - 1,
+            n_extra = jnp.where(ch.converged, (k_chord + 1) // 2 - 1,
                                 (rule.max_iterations + 1) // 2 + n_refresh)
             n_extra = jnp.where(first, 0, n_extra)
         else:
             z_start, n_residual, n_extra = z_pred, jnp.zeros((), jnp.int32), 0
-        # Newton from the chord's result: one iteration (one Jacobian at the new point) when
-        # a chord converged, the fallback when both stalled, the whole correction otherwise.
-        sol = newton(corrector_system, z_start, rtol=self.corrector.rtol,
-                     atol=self.corrector.atol, max_steps=self.max_newton,
-                     value_and_jac=corrector_value_and_jac, max_growth=self.max_growth,
-                     stall_ratio=self.stall_ratio)
+
+        def polish(zz):
+            # Newton from the chord's result: one iteration (one Jacobian at the new point)
+            # when a chord converged, the fallback when it stalled, the whole correction
+            # otherwise.
+            return newton(corrector_system, zz, rtol=self.corrector.rtol,
+                          atol=self.corrector.atol, max_steps=self.max_newton,
+                          value_and_jac=corrector_value_and_jac, max_growth=self.max_growth,
+                          stall_ratio=self.stall_ratio)
+
+        def jacobian_only(zz):
+            jac_g = problem.jacobian_at(zz[:m], zz[m])
+            full = jnp.concatenate([jac_g, wtau[None, :]], axis=0)
+            return NewtonSolution(value=zz, f=jnp.zeros((m + 1,), dtype), jac=full,
+                                  num_steps=jnp.ones((), jnp.int32),
+                                  converged=jnp.asarray(True), stopped=jnp.asarray(False))
+
+        if isinstance(rule, Chord) and rule.coarse and problem.coarse() is not None:
+            sol = jax.lax.cond(take_chord, jacobian_only, polish, z_start)
+        else:
+            sol = polish(z_start)
         z_new = sol.value
         n_iter = sol.num_steps
         n_adapt = n_iter + n_extra
@@ -384,6 +434,7 @@ class PALC(eqx.Module):
             num_newton=jnp.where(first, state.num_newton + n_iter,
                                  n_iter + n_refresh).astype(jnp.int32),
             num_residual=jnp.asarray(n_residual, jnp.int32),
+            num_coarse=jnp.asarray(n_coarse, jnp.int32),
             accepted=ok,
             num_fail=num_fail,
             num_steps=num_steps,

@@ -974,7 +974,10 @@ def continue_cycles(
       Jacobians are integrated on that grid too, every `r`-th step kept
       (`CycleProblem.jacobian_stride`, `r = 2.5` for 100x with Tsit5): no rejected steps
       and no step control of their own (coach-3d in flange contact: 0.65x the adaptive
-      Jacobian's time, benchmarks/README.md "v19").
+      Jacobian's time, benchmarks/README.md "v19"). The default corrector then iterates
+      on the residual on that coarse grid first (`Chord(coarse=True)`: half the cost of a
+      fine residual there) and corrects to the fine one in one or two iterations, the
+      points keeping `flow`'s accuracy.
     - `method`: the discretisation of the cycles: "shooting" (default: single shooting on
       the section with `flow`, Schupp's method) or "collocation" (`Collocation()`: Radau
       IIA collocation on a fixed mesh of 16 intervals of degree 6, `CollocationProblem`),

@@ -48,8 +48,10 @@ def monodromy_from_jacobian(jac_u: Float[Array, "m m"]) -> Float[Array, "n n"]:
 # diffrax sizes (and fills) the dense-output buffers by `max_steps`: with the default budget
 # of 100 000 steps that is 0.19 s of the coach's 0.25 s amplitude integration (742 steps;
 # about 0.5 GB of buffers), paid at every branch point. An orbit that needs more steps gets
-# NaN there, and `continue_cycles` integrates it again with the flow's own budget.
-AMPLITUDE_MAX_STEPS = 4096
+# NaN there, and `continue_cycles` integrates it again with a larger budget after the run.
+# 8192 covers coach-3d's flange-contact orbits (about 6500 steps with the rejected ones):
+# with 4096 about 50 of its points were integrated again, ~50 s after its run.
+AMPLITUDE_MAX_STEPS = 8192
 
 
 def orbit_amplitude(
@@ -198,28 +200,58 @@ class CycleProblem(AbstractContinuationProblem):
         jac = jax.jacfwd(loose)(jnp.concatenate([u, p[None]]))
         return self.residual(u, p), jac
 
-    def _variational_residual_and_jacobian(self, u, p):
+    def _variational(self, u, p):
+        """`(phi(T, s), [G_u | G_p])` from the variational equations."""
         s, period = u[:-1], u[-1]
         n = s.shape[0]
         par = self.params_at(p)
         flow = self.flow if self.jacobian_flow is None else self.jacobian_flow
-        grid = None
-        if self.grid is not None and self.jacobian_stride is not None:
-            grid = coarser_grid(self.grid, self.jacobian_stride)
         y_t, phi, dy_dp = variational_flow(flow, self.vector_field, s, par, self.where, period,
-                                           self.jacobian_sparsity, grid=grid)
+                                           self.jacobian_sparsity, grid=self._jacobian_grid())
         dy_dt = self.vector_field(period, y_t, par)
         dsec = jax.grad(self.section)(s)
         top = jnp.concatenate([phi - jnp.eye(n, dtype=phi.dtype), dy_dt[:, None],
                                dy_dp[:, None]], axis=1)
         bottom = jnp.concatenate([dsec, jnp.zeros((2,), dsec.dtype)])[None]
-        jac = jnp.concatenate([top, bottom])
+        return y_t, jnp.concatenate([top, bottom])
+
+    def _jacobian_grid(self):
+        if self.grid is not None and self.jacobian_stride is not None:
+            return coarser_grid(self.grid, self.jacobian_stride)
+        return None
+
+    def _variational_residual_and_jacobian(self, u, p):
+        y_t, jac = self._variational(u, p)
         if self.jacobian_flow is None and self.grid is None:
             # The same flow and steps: its end point is the residual's.
+            s = u[:-1]
             res = jnp.concatenate([y_t - s, self.section(s)[None]])
         else:
             res = self.residual(u, p)
         return res, jac
+
+    def jacobian_at(self, u, p):
+        if self.jacobian_sparsity is not None:
+            return self._variational(u, p)[1]
+        if self.jacobian_flow is None:
+            return self.residual_and_jacobian(u, p)[1]
+        m = u.shape[0]
+
+        def loose(z):
+            return shooting_residual(self.jacobian_flow, self.vector_field, self.section,
+                                     z[:m], self.params_at(z[m]))
+
+        return jax.jacfwd(loose)(jnp.concatenate([u, p[None]]))
+
+    def coarse(self) -> "CycleProblem | None":
+        """On a frozen grid with the strided variational Jacobians (`jacobian_stride`):
+        this problem on the Jacobians' grid, every `jacobian_stride`-th step of the
+        residual's (its residual costs about that fraction of the fine one, and the
+        variational Jacobian is its exact derivative); else `None`."""
+        grid = self._jacobian_grid()
+        if grid is None or self.jacobian_sparsity is None:
+            return None
+        return eqx.tree_at(lambda pr: pr.grid, self, grid)
 
     def admissible(self, u, p, u_prev, p_prev):
         """Not an equilibrium: the field's speed at the section point has not fallen below

@@ -1,0 +1,131 @@
+"""What one continuation step of a large model's cycle branch costs, piece by piece.
+
+At coach-3d's flange-contact hunting motion of `flange_steps.py` (150 m/s, one period of
+about 0.17 s from its end state; the pieces are those of a branch point there, the state
+need not be an exact cycle), the shooting problem as `continue_cycles` builds it above 20
+states (frozen step grid, coloured variational Jacobians on every 2.5th step of it, Jacobian
+flow 100x looser), jit-compiled, warm, median of `--repeats`:
+
+- `freeze`: the adaptive step grid at the predicted point (one Tsit5 rtol 1e-10 solve);
+- the residual on that grid (a fine chord iteration) and on the Jacobians' coarse grid (a
+  coarse one, `Chord(coarse=True)`);
+- `jacobian_at` (the variational solve alone: the closing Jacobian of a coarse chord) and
+  `residual_and_jacobian` (with the fine residual: a Newton iteration);
+- `observe` (the Floquet multipliers and the amplitude integration).
+
+    python benchmarks/step_anatomy.py [--model coach-3d] [--speed 150] [--repeats 5]
+
+-> `results/step_anatomy_<model>.json`. A step's cost is then about `freeze + k_c coarse
++ k_f fine + jacobian_at + observe` for a converged coarse chord of `k_c` and `k_f`
+iterations, against `freeze + k fine + residual_and_jacobian + observe` without the
+coarse level.
+"""
+
+import argparse
+import json
+import os
+import pathlib
+import statistics
+import time
+
+os.environ.setdefault("EQX_ON_ERROR", "nan")
+
+import jax  # noqa: E402
+
+jax.config.update("jax_enable_x64", True)
+
+import diffrax as dfx  # noqa: E402
+import equinox as eqx  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+import railjax as rj  # noqa: E402
+from railjax.continuation._problem import StableLens  # noqa: E402
+from railjax.periodic._cycle_branch import (  # noqa: E402
+    _sample_states,
+    jacobian_flow_for,
+    jacobian_stride_for,
+)
+from railjax.periodic._sensitivity import sparsity_for  # noqa: E402
+from railjax.periodic._shooting import CycleProblem  # noqa: E402
+
+HERE = pathlib.Path(__file__).parent
+
+
+def hunting_state(model, params, span=3.0):
+    """Every wheelset shifted 4 mm, simulated `span` s (Tsit5, rtol 1e-8)."""
+    y0 = np.array(model.y0())
+    for i, name in enumerate(model.state_names):
+        if name.startswith("y_ws"):
+            y0[i] = 0.004
+    flow = rj.Flow(dfx.Tsit5(), rtol=1e-8, atol=1e-10)
+    return np.asarray(flow.flow(model.vector_field, jnp.asarray(y0), params, span))
+
+
+def timed(fn, args, repeats):
+    out = jax.block_until_ready(fn(*args))
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = jax.block_until_ready(fn(*args))
+        times.append(time.perf_counter() - t0)
+    return out, float(statistics.median(times))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--model", default="coach-3d")
+    ap.add_argument("--speed", type=float, default=150.0)
+    ap.add_argument("--period", type=float, default=0.17)
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args()
+    load0 = os.getloadavg()
+    model = rj.vehicles.load(args.model)
+    params = model.with_speed(args.speed).params
+    f = model.vector_field
+    y = hunting_state(model, params)
+    n = y.shape[0]
+    idx = next(i for i, name in enumerate(model.state_names) if name.startswith("y_ws"))
+    section = rj.periodic.PoincareSection(index=idx, value=jnp.asarray(float(y[idx])))
+    flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
+    jflow = jacobian_flow_for("auto", flow, n)
+    stride = jacobian_stride_for(flow, jflow)
+    sparsity = sparsity_for("auto", jflow, f, params, _sample_states([y]), n)
+    problem = CycleProblem(f, params, StableLens(model.speed), section, flow,
+                           jacobian_flow=jflow, jacobian_sparsity=sparsity, frozen_grid=True,
+                           jacobian_stride=stride)
+    u = jnp.asarray(np.concatenate([y, [args.period]]))
+    p = jnp.asarray(np.float64(args.speed))
+
+    def on(grid):
+        return eqx.tree_at(lambda pr: pr.grid, problem, grid, is_leaf=lambda x: x is None)
+
+    rows = {}
+    grid, rows["freeze_s"] = timed(jax.jit(lambda u, p: problem.freeze(u, p).grid), (u, p),
+                                   args.repeats)
+    coarse_grid = on(grid).coarse().grid
+    _, rows["fine_residual_s"] = timed(jax.jit(lambda g, u, p: on(g).residual(u, p)),
+                                       (grid, u, p), args.repeats)
+    _, rows["coarse_residual_s"] = timed(jax.jit(lambda g, u, p: on(g).residual(u, p)),
+                                         (coarse_grid, u, p), args.repeats)
+    jac, rows["jacobian_at_s"] = timed(jax.jit(lambda g, u, p: on(g).jacobian_at(u, p)),
+                                       (grid, u, p), args.repeats)
+    _, rows["residual_and_jacobian_s"] = timed(
+        jax.jit(lambda g, u, p: on(g).residual_and_jacobian(u, p)), (grid, u, p),
+        args.repeats)
+    _, rows["observe_s"] = timed(jax.jit(lambda g, u, p, j: on(g).observe(u, p, j)),
+                                 (grid, u, p, jac[:, :-1]), args.repeats)
+    rows["fine_steps"] = int(jnp.sum(grid < 1.0))
+    rows["coarse_steps"] = int(jnp.sum(coarse_grid < 1.0))
+    out = {"model": args.model, "n_states": n, "speed": args.speed, "period": args.period,
+           "stride": stride, "sparsity": repr(sparsity), **rows,
+           "load_start": load0, "load_end": os.getloadavg()}
+    for k, v in out.items():
+        print(f"{k}: {v}")
+    path = HERE / "results" / f"step_anatomy_{args.model}.json"
+    path.write_text(json.dumps(out, indent=1))
+    print("wrote", path)
+
+
+if __name__ == "__main__":
+    main()
