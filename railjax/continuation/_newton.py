@@ -51,7 +51,8 @@ def value_and_jacfwd(fn, z):
 def newton(fn, z0: Array, *, rtol: float | Scalar, atol: float | Scalar, max_steps: int,
            f_atol: float | Scalar | None = None, value_and_jac=None, lower=None,
            upper=None, max_growth: float | None = None,
-           stall_ratio: float | None = None) -> NewtonSolution:
+           stall_ratio: float | None = None,
+           accept_start: Bool[Array, ""] | None = None) -> NewtonSolution:
     """Solve `fn(z) = 0` from `z0`, `fn(z)` of the shape and dtype of `z`; never raises.
 
     This is railjax's one Newton iteration: the PALC corrector, the location of special
@@ -76,6 +77,11 @@ def newton(fn, z0: Array, *, rtol: float | Scalar, atol: float | Scalar, max_ste
     either (at a rate of 0.5, ten more iterations gain three digits). Either alone is no
     such sign: far from the root the steps of a converging Newton may grow while the
     residual falls.
+    `accept_start` (a traced flag) takes `z0` as converged (a chord's result that passed
+    the same test): the iteration then evaluates the Jacobian at `z0` only and stops there
+    (`value = z0`, `f` zero, one step). It needs `value_and_jac(z, with_value)`, which
+    skips the residual when `with_value` is false; one call site in the loop serves both
+    cases, so the Jacobian's program is compiled once.
     """
     f_atol = atol if f_atol is None else f_atol
     if value_and_jac is None:
@@ -92,8 +98,14 @@ def newton(fn, z0: Array, *, rtol: float | Scalar, atol: float | Scalar, max_ste
 
     def body(c):
         k, z, f_prev, _, _, _, prev, _ = c
-        f, jac = value_and_jac(z)
-        dz = jnp.linalg.solve(jac, f)
+        if accept_start is None:
+            f, jac = value_and_jac(z)
+            dz = jnp.linalg.solve(jac, f)
+        else:
+            take = accept_start & (k == 0)
+            f, jac = value_and_jac(z, ~take)
+            f = jnp.where(take, 0.0, f)
+            dz = jnp.where(take, 0.0, jnp.linalg.solve(jac, f))
         z_new = z - dz
         if lower is not None or upper is not None:
             z_new = jnp.clip(z_new, lower, upper)
@@ -104,6 +116,8 @@ def newton(fn, z0: Array, *, rtol: float | Scalar, atol: float | Scalar, max_ste
             finite = finite & ~(size > max_growth * prev)
         small = jnp.max(jnp.abs(dz) / (atol + rtol * jnp.abs(z_new))) < 1.0
         converged = finite & small & (jnp.max(jnp.abs(f)) < f_atol)
+        if accept_start is not None:
+            converged = converged | (accept_start & (k == 0))
         stalled = jnp.asarray(False)
         if stall_ratio is not None:
             f_max = jnp.max(jnp.abs(f))
@@ -218,11 +232,13 @@ class Chord(eqx.Module):
 
 class ChordSolution(eqx.Module):
     """`value` (the last iterate, or the start if the iteration diverged), `num_steps`
-    (residual evaluations), `converged`, `diverged`, and `inverse` (Broyden's last
-    approximation of the inverse Jacobian; `(0, 0)` for the plain chord)."""
+    (residual evaluations), `num_coarse` (of those, on the coarse level of a two-level
+    chord), `converged`, `diverged`, and `inverse` (Broyden's last approximation of the
+    inverse Jacobian; `(0, 0)` for the plain chord)."""
 
     value: Float[Array, " m"]
     num_steps: Int[Array, ""]
+    num_coarse: Int[Array, ""]
     converged: Bool[Array, ""]
     diverged: Bool[Array, ""]
     inverse: Float[Array, "k k"]
@@ -235,17 +251,18 @@ _RESIDUAL_DROP = 0.1
 def chord(fn, z0: Array, lu, *, rtol: float | Scalar, atol: float | Scalar, max_steps: int,
           max_contraction: float, weights: Array, f_atol: float | Scalar | None = None,
           skip: Bool[Array, ""] | bool = False, broyden: bool = False,
-          inverse: Array | None = None) -> ChordSolution:
+          inverse: Array | None = None, two_level: bool = False) -> ChordSolution:
     """The chord iteration `z <- z - J0^{-1} fn(z)` from `z0`; never raises.
 
     **Arguments:**
 
     - `fn`: the residual, `fn(z)` of the shape of `z`; evaluated once per iteration, primal
-      only.
+      only. With `two_level`, `fn(z, fine)` (`fine` a traced bool): a coarse
+      approximation of the residual where `fine` is false.
     - `z0`: the start.
     - `lu`: `jax.scipy.linalg.lu_factor(J0)` of the frozen Jacobian.
     - `rtol`, `atol`, `f_atol`: the Cauchy termination test of `newton`.
-    - `max_steps`: iterations allowed.
+    - `max_steps`: iterations allowed (per level).
     - `max_contraction`: stop (not converged) when the step's rate `|dz_k|_W / |dz_{k-1}|_W`
       exceeds it, unless the residual fell tenfold (`max |F_k| < 0.1 max |F_{k-1}|`).
     - `weights`: the weights `W` of the norm `|dz|_W = sqrt(sum(W dz^2))` of that rate.
@@ -255,10 +272,14 @@ def chord(fn, z0: Array, lu, *, rtol: float | Scalar, atol: float | Scalar, max_
       primal residual an iteration, but superlinear instead of linear convergence.
     - `inverse`: with `broyden`, the start of Broyden's inverse instead of `J0^{-1}` (the
       `inverse` of an earlier chord on a nearby residual, which keeps its updates).
+    - `two_level`: iterate on the coarse residual until it passes the test, then on the
+      fine one from there, the rate test and Broyden's inverse restarted (from `J0^{-1}`:
+      the coarse updates fit the inverse along the coarse steps only). One loop and one
+      call of `fn`, so the residual's program is compiled once.
 
     **Returns:** a `ChordSolution`. `diverged` (a step's rate of at least 1 without a
     tenfold fall of the residual, or a non-finite iterate) resets `value` to `z0`;
-    otherwise `value` is the last iterate.
+    otherwise `value` is the last iterate. `converged` means the fine level's.
     """
     f_atol = atol if f_atol is None else f_atol
     z0 = jnp.asarray(z0)
@@ -272,20 +293,22 @@ def chord(fn, z0: Array, lu, *, rtol: float | Scalar, atol: float | Scalar, max_
         h0 = jax.scipy.linalg.lu_solve(lu, jnp.eye(m, dtype=dtype))
     else:
         h0 = jnp.zeros((0, 0), dtype)
+    budget = 2 * max_steps if two_level else max_steps
 
     def cond(c):
-        k, _, _, converged, stalled, _, _, _, _ = c
-        return (k < max_steps) & ~converged & ~stalled & ~skip
+        k, j, level, _, _, _, converged, stalled, _, _, _, _ = c
+        within = (k < budget) & (j < max_steps)
+        return within & ~converged & ~stalled & ~skip
 
     def body(c):
-        k, z, prev, _, _, _, h, f_old, s_old = c
-        f = fn(z)
+        k, j, level, k_coarse, z, prev, _, _, _, h, f_old, s_old = c
+        f = fn(z, level == 1) if two_level else fn(z)
         if broyden:
             # Secant condition h y = s for the last step s = z_k - z_{k-1}, y = f_k - f_{k-1}.
             y = f - f_old
             hy = h @ y
             den = jnp.dot(s_old, hy)
-            use = (k > 0) & jnp.isfinite(den) & (jnp.abs(den) > 1e-300)
+            use = (j > 0) & jnp.isfinite(den) & (jnp.abs(den) > 1e-300)
             upd = jnp.outer(s_old - hy, s_old @ h) / jnp.where(use, den, 1.0)
             h = jnp.where(use & jnp.all(jnp.isfinite(upd)), h + upd, h)
             dz = h @ f
@@ -294,23 +317,37 @@ def chord(fn, z0: Array, lu, *, rtol: float | Scalar, atol: float | Scalar, max_
         z_new = z - dz
         finite = jnp.all(jnp.isfinite(z_new)) & jnp.all(jnp.isfinite(f))
         size = jnp.sqrt(jnp.sum(weights * dz * dz))
-        theta = size / prev  # prev = inf at the first iteration
-        # The residual's rate (0 at the first iteration, where f_old is a placeholder).
+        theta = size / prev  # prev = inf at the first iteration of a level
+        # The residual's rate (0 at a level's first iteration, where f_old is a placeholder).
         f_max = jnp.max(jnp.abs(f))
-        rho = jnp.where(k > 0, f_max / jnp.max(jnp.abs(f_old)), 0.0)
+        rho = jnp.where(j > 0, f_max / jnp.max(jnp.abs(f_old)), 0.0)
         small = jnp.max(jnp.abs(dz) / (atol + rtol * jnp.abs(z_new))) < 1.0
-        converged = finite & small & (f_max < f_atol)
+        passed = finite & small & (f_max < f_atol)
         # A step that grows while the residual falls tenfold is no sign of divergence
         # (Broyden's update mending a poor frozen Jacobian): the iteration diverges or
         # stalls on the step's rate only where the residual did not fall that much.
         fell = rho < _RESIDUAL_DROP
-        diverged = ~finite | (~converged & ~(theta < 1.0) & ~fell)
-        stalled = diverged | (~converged & (theta > max_contraction) & ~fell)
-        return (k + 1, jnp.where(finite, z_new, z), size, converged, stalled, diverged, h, f,
-                -dz)
+        diverged = ~finite | (~passed & ~(theta < 1.0) & ~fell)
+        stalled = diverged | (~passed & (theta > max_contraction) & ~fell)
+        z_next = jnp.where(finite, z_new, z)
+        if not two_level:
+            return (k + 1, j + 1, level, k_coarse, z_next, size, passed, stalled, diverged,
+                    h, f, -dz)
+        # The coarse level passed: the fine one starts from its result afresh.
+        switch = passed & (level == 0)
+        converged = passed & (level == 1)
+        return (k + 1, jnp.where(switch, 0, j + 1), jnp.where(switch, 1, level),
+                jnp.where(level == 0, k + 1, k_coarse), z_next,
+                jnp.where(switch, jnp.inf, size), converged, stalled, diverged,
+                jnp.where(switch, h0, h), jnp.where(switch, 0.0, f),
+                jnp.where(switch, 0.0, -dz))
 
-    init = (jnp.zeros((), i32), z0, jnp.full((), jnp.inf, dtype), jnp.asarray(False),
-            jnp.asarray(False), jnp.asarray(False), h0, jnp.zeros_like(z0), jnp.zeros_like(z0))
-    k, z, _, converged, _, diverged, h, _, _ = jax.lax.while_loop(cond, body, init)
-    return ChordSolution(value=jnp.where(diverged, z0, z), num_steps=k, converged=converged,
-                         diverged=diverged, inverse=h)
+    zero = jnp.zeros((), i32)
+    init = (zero, zero, zero, zero, z0, jnp.full((), jnp.inf, dtype), jnp.asarray(False),
+            jnp.asarray(False), jnp.asarray(False), h0, jnp.zeros_like(z0),
+            jnp.zeros_like(z0))
+    k, _, _, k_coarse, z, _, converged, _, diverged, h, _, _ = jax.lax.while_loop(
+        cond, body, init)
+    return ChordSolution(value=jnp.where(diverged, z0, z), num_steps=k,
+                         num_coarse=k_coarse, converged=converged, diverged=diverged,
+                         inverse=h)

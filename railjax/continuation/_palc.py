@@ -30,7 +30,7 @@ import optimistix as optx
 
 from .._custom_types import Array, Bool, Float, Int, PyTree
 from .._results import RESULTS
-from ._newton import Chord, ChordSolution, FullNewton, NewtonSolution, chord, newton
+from ._newton import Chord, FullNewton, chord, newton
 from ._problem import AbstractContinuationProblem
 from ._stepsize import NewtonCountStepSize
 
@@ -288,29 +288,29 @@ class PALC(eqx.Module):
                 ch = chord(corrector_system, z_pred, lu0, skip=first, **chord_kw)
                 k_chord = ch.num_steps
             else:
-                def coarse_system(zz):
+                if (jax.tree_util.tree_structure(coarse)
+                        != jax.tree_util.tree_structure(problem)):
+                    raise ValueError("problem.coarse() must return a problem of the same "
+                                     "structure (a pytree with the same leaves' layout)")
+
+                def level_system(zz, fine):
+                    # One residual call for both levels: the leaves in which the two
+                    # problems differ (the step grid) chosen by the traced level.
+                    at = jax.tree_util.tree_map(
+                        lambda a, b: a if a is b else jnp.where(fine, a, b), problem, coarse)
                     arc = jnp.dot(wtau, zz - z_pred)
-                    return jnp.concatenate([coarse.residual(zz[:m], zz[m]), arc[None]])
+                    return jnp.concatenate([at.residual(zz[:m], zz[m]), arc[None]])
 
                 # On the coarse residual first (the frozen Jacobian is its derivative),
-                # then on the fine one from there. The fine chord starts from the frozen
-                # inverse again, not from Broyden's: the coarse updates fit the inverse
-                # along the coarse iterations' steps only, and the fine correction points
-                # elsewhere (on the coach the carried-over inverse left the fine residual
-                # where it was in a third of the steps, the frozen one converged in 1-2).
-                ch0 = chord(coarse_system, z_pred, lu0, skip=first, **chord_kw)
-                ch1 = chord(corrector_system, ch0.value, lu0, skip=first | ~ch0.converged,
-                            **chord_kw)
-                ch = ChordSolution(
-                    value=jnp.where(ch0.converged, ch1.value, ch0.value),
-                    num_steps=ch0.num_steps + ch1.num_steps,
-                    converged=ch0.converged & ch1.converged,
-                    diverged=ch0.diverged | (ch0.converged & ch1.diverged),
-                    inverse=ch1.inverse)
+                # then on the fine one from there, from the frozen inverse again (on the
+                # coach Broyden's inverse as the coarse iterations left it did not reduce
+                # the fine residual in a third of the steps; the frozen one took 1-2).
+                ch = chord(level_system, z_pred, lu0, skip=first, two_level=True,
+                           **chord_kw)
                 # The fine iterations correct the coarse grid's error, which does not
                 # depend on the step length: the step-length rule sees the coarse count.
-                k_chord = ch0.num_steps
-                n_coarse = ch0.num_steps
+                k_chord = ch.num_coarse
+                n_coarse = ch.num_coarse
                 take_chord = ch.converged & ~first
             z_start, n_residual = ch.value, ch.num_steps
             if rule.refresh:
@@ -337,26 +337,26 @@ class PALC(eqx.Module):
         else:
             z_start, n_residual, n_extra = z_pred, jnp.zeros((), jnp.int32), 0
 
-        def polish(zz):
-            # Newton from the chord's result: one iteration (one Jacobian at the new point)
-            # when a chord converged, the fallback when it stalled, the whole correction
-            # otherwise.
-            return newton(corrector_system, zz, rtol=self.corrector.rtol,
-                          atol=self.corrector.atol, max_steps=self.max_newton,
-                          value_and_jac=corrector_value_and_jac, max_growth=self.max_growth,
-                          stall_ratio=self.stall_ratio)
-
-        def jacobian_only(zz):
-            jac_g = problem.jacobian_at(zz[:m], zz[m])
-            full = jnp.concatenate([jac_g, wtau[None, :]], axis=0)
-            return NewtonSolution(value=zz, f=jnp.zeros((m + 1,), dtype), jac=full,
-                                  num_steps=jnp.ones((), jnp.int32),
-                                  converged=jnp.asarray(True), stopped=jnp.asarray(False))
-
         if isinstance(rule, Chord) and rule.coarse and problem.coarse() is not None:
-            sol = jax.lax.cond(take_chord, jacobian_only, polish, z_start)
+            # A converged two-level chord is the point: the iteration evaluates only the
+            # Jacobian there (the fine residual is skipped by a `lax.cond`).
+            def value_and_jac(zz, with_value):
+                jac_g = problem.jacobian_at(zz[:m], zz[m])
+                g = jax.lax.cond(with_value, lambda y: problem.residual(y[:m], y[m]),
+                                 lambda y: jnp.zeros((m,), dtype), zz)
+                arc = jnp.dot(wtau, zz - z_pred)
+                return (jnp.concatenate([g, arc[None]]),
+                        jnp.concatenate([jac_g, wtau[None, :]], axis=0))
+
+            accept = take_chord
         else:
-            sol = polish(z_start)
+            value_and_jac, accept = corrector_value_and_jac, None
+        # Newton from the chord's result: one iteration (one Jacobian at the new point) when
+        # a chord converged, the fallback when it stalled, the whole correction otherwise.
+        sol = newton(corrector_system, z_start, rtol=self.corrector.rtol,
+                     atol=self.corrector.atol, max_steps=self.max_newton,
+                     value_and_jac=value_and_jac, max_growth=self.max_growth,
+                     stall_ratio=self.stall_ratio, accept_start=accept)
         z_new = sol.value
         n_iter = sol.num_steps
         n_adapt = n_iter + n_extra
