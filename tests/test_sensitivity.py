@@ -291,3 +291,8 @@ def test_the_coarse_chord_lands_on_the_fine_residual_of_exact_cycles():
     assert fine_res < 1e-9 and 1e-12 < coarse_res < 1e-6
     np.testing.assert_array_equal(np.asarray(frozen.jacobian_at(u, p)),
                                   np.asarray(frozen.residual_and_jacobian(u, p)[1]))
+    # A correction from a guess (the start of a branch) takes the Jacobians on the whole
+    # grid: its iterates may leave the orbit the grid was made for.
+    started = problem.freeze(u, p, True)
+    np.testing.assert_array_equal(np.asarray(started.jacobian_grid), np.asarray(frozen.grid))
+    np.testing.assert_array_equal(np.asarray(frozen.jacobian_grid), np.asarray(grid))

@@ -255,7 +255,7 @@ class PALC(eqx.Module):
             z_pred = z_pred + jnp.where(jnp.all(jnp.isfinite(bend)), bend, 0.0)
         wtau = w * state.tau
         # One problem for the whole step (a shooting problem's frozen step grid).
-        problem = problem.freeze(z_pred[:m], z_pred[m])
+        problem = problem.freeze(z_pred[:m], z_pred[m], first)
 
         def corrector_system(zz):
             arc = jnp.dot(wtau, zz - z_pred)

@@ -116,14 +116,16 @@ class AbstractContinuationProblem(eqx.Module):
         Jacobian is its exact derivative at the previous point."""
         return None
 
-    def freeze(self, u: Array, p: Array) -> "AbstractContinuationProblem":
+    def freeze(self, u: Array, p: Array, start=False) -> "AbstractContinuationProblem":
         """The problem a corrector solve near `(u, p)` works on; default: `self`.
 
         PALC calls it once per step, at the predicted point. A problem whose residual has
         a discrete structure of its own (the step sequence of an adaptive integration)
         returns itself with that structure fixed, so that its residual is smooth over the
-        corrector's iterations (`CycleProblem(frozen_grid=True)`)."""
-        del u, p
+        corrector's iterations (`CycleProblem(frozen_grid=True)`). `start` (a traced
+        bool) marks a correction from a guess rather than from a predictor one step off
+        the branch: its iterates may move far from `(u, p)`."""
+        del u, p, start
         return self
 
     def admissible(self, u: Array, p: Array, u_prev: Array, p_prev: Array) -> Array:

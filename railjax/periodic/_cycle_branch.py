@@ -183,7 +183,7 @@ def _hopf_start(f, hopf: SpecialPoint, params, where, p_span, amplitude):
 @eqx.filter_jit
 def _correct_fixed_p(problem: CycleProblem | CollocationProblem, u0, p, newton, max_steps: int):
     m = u0.shape[0]
-    problem = problem.freeze(u0, p)
+    problem = problem.freeze(u0, p, True)  # from a guess
 
     def value_and_jac(u):  # the problem's Jacobian (at its `jacobian_flow`, if any)
         g, jac = problem.residual_and_jacobian(u, p)

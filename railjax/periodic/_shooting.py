@@ -171,6 +171,7 @@ class CycleProblem(AbstractContinuationProblem):
     frozen_grid: bool = eqx.field(default=False, static=True)
     jacobian_stride: float | None = eqx.field(default=None, static=True)
     grid: Array | None = None
+    jacobian_grid: Array | None = None
 
     def params_at(self, p) -> Params:
         return set_param(self.params, self.where, p)
@@ -179,12 +180,23 @@ class CycleProblem(AbstractContinuationProblem):
         return shooting_residual(self.flow, self.vector_field, self.section, u,
                                  self.params_at(p), self.grid)
 
-    def freeze(self, u, p) -> "CycleProblem":
-        """This problem with the flow's steps frozen at `(u, p)` (see `frozen_grid`)."""
+    def freeze(self, u, p, start=False) -> "CycleProblem":
+        """This problem with the flow's steps frozen at `(u, p)` (see `frozen_grid`).
+
+        With `jacobian_stride`, the Jacobians' grid is every `jacobian_stride`-th step of
+        it, except for a correction from a guess (`start`): its iterates may move far from
+        the orbit the grid was made for, and the strided grid has no accuracy to spare
+        (train-2's start from its Hopf point did not converge on it), so the Jacobians
+        take the whole grid there."""
         if not self.frozen_grid:
             return self
         grid = self.flow.step_grid(self.vector_field, u[:-1], self.params_at(p), u[-1])
-        return eqx.tree_at(lambda pr: pr.grid, self, grid, is_leaf=lambda x: x is None)
+        jac_grid = None
+        if self.jacobian_stride is not None:
+            jac_grid = jnp.where(jnp.asarray(start, dtype=bool), grid,
+                                 coarser_grid(grid, self.jacobian_stride))
+        return eqx.tree_at(lambda pr: (pr.grid, pr.jacobian_grid), self, (grid, jac_grid),
+                           is_leaf=lambda x: x is None)
 
     def residual_and_jacobian(self, u, p):
         if self.jacobian_sparsity is not None:
@@ -216,6 +228,8 @@ class CycleProblem(AbstractContinuationProblem):
         return y_t, jnp.concatenate([top, bottom])
 
     def _jacobian_grid(self):
+        if self.jacobian_grid is not None:
+            return self.jacobian_grid
         if self.grid is not None and self.jacobian_stride is not None:
             return coarser_grid(self.grid, self.jacobian_stride)
         return None
