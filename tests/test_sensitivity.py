@@ -70,17 +70,22 @@ def _sparse_matrix(n, seed):
     return a - 2.0 * np.eye(n)
 
 
+def _linear_field(t, y, par):
+    return par["p"] * (par["a"] @ y)
+
+
+def _linear_problem():
+    """`y' = p A y` for a sparse stable `A` (25 states), `p = 0.7`: `(a, y0, params, f, sp)`."""
+    a = _sparse_matrix(25, 0)
+    y0 = jnp.asarray(np.random.default_rng(1).standard_normal(25))
+    params = {"p": jnp.asarray(0.7), "a": jnp.asarray(a)}
+    return a, y0, params, _linear_field, JacobianSparsity(a != 0)
+
+
 def test_variational_flow_is_the_matrix_exponential():
     # y' = p A y: Phi = expm(p A T), dy(T)/dp = T A expm(p A T) y0 (A commutes with expm).
-    n = 25
-    a = _sparse_matrix(n, 0)
-    y0 = jnp.asarray(np.random.default_rng(1).standard_normal(n))
-    params = {"p": jnp.asarray(0.7), "a": jnp.asarray(a)}
-
-    def f(t, y, par):
-        return par["p"] * (par["a"] @ y)
-
-    sp = JacobianSparsity(a != 0)
+    a, y0, params, f, sp = _linear_problem()
+    n = a.shape[0]
     assert sp.num_colors < n // 2
     t1 = jnp.asarray(1.3)
     y1, phi, dp = jax.jit(lambda y: variational_flow(TIGHT, f, y, params, lambda q: q["p"],
@@ -99,15 +104,7 @@ def test_variational_flow_on_a_coarser_frozen_grid():
     from railjax.periodic._cycle_branch import jacobian_stride_for
     from railjax.periodic._shooting import coarser_grid
 
-    n = 25
-    a = _sparse_matrix(n, 0)
-    y0 = jnp.asarray(np.random.default_rng(1).standard_normal(n))
-    params = {"p": jnp.asarray(0.7), "a": jnp.asarray(a)}
-
-    def f(t, y, par):
-        return par["p"] * (par["a"] @ y)
-
-    sp = JacobianSparsity(a != 0)
+    a, y0, params, f, sp = _linear_problem()
     t1 = jnp.asarray(1.3)
     fine = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12, max_steps=4096)
     loose = rj.Flow(dfx.Tsit5(), rtol=1e-8, atol=1e-10, max_steps=4096)

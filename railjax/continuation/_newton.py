@@ -233,15 +233,13 @@ class Chord(eqx.Module):
 class ChordSolution(eqx.Module):
     """`value` (the last iterate, or the start if the iteration diverged), `num_steps`
     (residual evaluations), `num_coarse` (of those, on the coarse level of a two-level
-    chord), `converged`, `diverged`, and `inverse` (Broyden's last approximation of the
-    inverse Jacobian; `(0, 0)` for the plain chord)."""
+    chord), `converged`, `diverged`."""
 
     value: Float[Array, " m"]
     num_steps: Int[Array, ""]
     num_coarse: Int[Array, ""]
     converged: Bool[Array, ""]
     diverged: Bool[Array, ""]
-    inverse: Float[Array, "k k"]
 
 
 # A chord iteration whose residual falls by this factor is not stopped for its step's rate.
@@ -251,7 +249,7 @@ _RESIDUAL_DROP = 0.1
 def chord(fn, z0: Array, lu, *, rtol: float | Scalar, atol: float | Scalar, max_steps: int,
           max_contraction: float, weights: Array, f_atol: float | Scalar | None = None,
           skip: Bool[Array, ""] | bool = False, broyden: bool = False,
-          inverse: Array | None = None, two_level: bool = False) -> ChordSolution:
+          two_level: bool = False) -> ChordSolution:
     """The chord iteration `z <- z - J0^{-1} fn(z)` from `z0`; never raises.
 
     **Arguments:**
@@ -270,8 +268,6 @@ def chord(fn, z0: Array, lu, *, rtol: float | Scalar, atol: float | Scalar, max_
     - `broyden`: update the inverse of `J0` by Broyden's rank-one secant rule after every
       iteration ("good" Broyden, Sherman-Morrison form, `O(m^2)` an iteration): still one
       primal residual an iteration, but superlinear instead of linear convergence.
-    - `inverse`: with `broyden`, the start of Broyden's inverse instead of `J0^{-1}` (the
-      `inverse` of an earlier chord on a nearby residual, which keeps its updates).
     - `two_level`: iterate on the coarse residual until it passes the test, then on the
       fine one from there, the rate test and Broyden's inverse restarted (from `J0^{-1}`:
       the coarse updates fit the inverse along the coarse steps only). One loop and one
@@ -287,9 +283,7 @@ def chord(fn, z0: Array, lu, *, rtol: float | Scalar, atol: float | Scalar, max_
     dtype = z0.dtype
     m = z0.shape[0]
     i32 = jnp.int32
-    if broyden and inverse is not None:
-        h0 = jnp.asarray(inverse, dtype)
-    elif broyden:
+    if broyden:
         h0 = jax.scipy.linalg.lu_solve(lu, jnp.eye(m, dtype=dtype))
     else:
         h0 = jnp.zeros((0, 0), dtype)
@@ -346,8 +340,7 @@ def chord(fn, z0: Array, lu, *, rtol: float | Scalar, atol: float | Scalar, max_
     init = (zero, zero, zero, zero, z0, jnp.full((), jnp.inf, dtype), jnp.asarray(False),
             jnp.asarray(False), jnp.asarray(False), h0, jnp.zeros_like(z0),
             jnp.zeros_like(z0))
-    k, _, _, k_coarse, z, _, converged, _, diverged, h, _, _ = jax.lax.while_loop(
+    k, _, _, k_coarse, z, _, converged, _, diverged, _, _, _ = jax.lax.while_loop(
         cond, body, init)
     return ChordSolution(value=jnp.where(diverged, z0, z), num_steps=k,
-                         num_coarse=k_coarse, converged=converged, diverged=diverged,
-                         inverse=h)
+                         num_coarse=k_coarse, converged=converged, diverged=diverged)

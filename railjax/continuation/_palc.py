@@ -273,6 +273,7 @@ class PALC(eqx.Module):
         # there, where the problem has a coarse level (see `Chord.coarse`).
         take_chord = jnp.asarray(False)
         n_coarse = jnp.zeros((), jnp.int32)
+        coarse = problem.coarse() if isinstance(rule, Chord) and rule.coarse else None
         if isinstance(rule, Chord):
             chord_kw = dict(rtol=self.corrector.rtol, atol=self.corrector.atol,
                             max_steps=rule.max_iterations,
@@ -283,7 +284,6 @@ class PALC(eqx.Module):
             a0 = jnp.concatenate([state.jac, wtau[None, :]], axis=0)
             a0 = jnp.where(first, jnp.eye(m + 1, dtype=dtype), a0)
             lu0 = jax.scipy.linalg.lu_factor(a0)
-            coarse = problem.coarse() if rule.coarse else None
             if coarse is None:
                 ch = chord(corrector_system, z_pred, lu0, skip=first, **chord_kw)
                 k_chord = ch.num_steps
@@ -337,7 +337,7 @@ class PALC(eqx.Module):
         else:
             z_start, n_residual, n_extra = z_pred, jnp.zeros((), jnp.int32), 0
 
-        if isinstance(rule, Chord) and rule.coarse and problem.coarse() is not None:
+        if coarse is not None:
             # A converged two-level chord is the point: the iteration evaluates only the
             # Jacobian there (the fine residual is skipped by a `lax.cond`).
             def value_and_jac(zz, with_value):
