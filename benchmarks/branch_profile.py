@@ -64,16 +64,24 @@ def main():
     ap.add_argument("--no-coarse", action="store_true",
                     help="the chord on the fine residual only, closed by a Newton iteration "
                          "(`Chord(coarse=False)`), as before v20")
+    ap.add_argument("--chord", nargs="*", default=[], metavar="FIELD=VALUE",
+                    help="experiment: fields of the cycle corrector's `Chord` rule, e.g. "
+                         "target_rate=0.5 newton_after=2 (None for None)")
     ap.add_argument("--tag", default="")
     args = ap.parse_args()
     store = args.kernel_store or tempfile.mkdtemp(prefix="rj-kernels-")
     os.environ.setdefault("RAILJAX_KERNEL_KEY", os.path.join(store, "key"))
     rj.use_kernel_store(store)  # as the command line does
-    if args.refresh or args.no_coarse:
+    if args.refresh or args.no_coarse or args.chord:
         from railjax.continuation import Chord
         from railjax.periodic import CycleProblem
 
-        rule = Chord(refresh=args.refresh, coarse=not args.no_coarse)
+        fields = {}
+        for item in args.chord:
+            key, value = item.split("=")
+            fields[key] = None if value == "None" else type(getattr(Chord(), key))(value) \
+                if getattr(Chord(), key) is not None else float(value)
+        rule = Chord(refresh=args.refresh, coarse=not args.no_coarse, **fields)
         CycleProblem.corrector_jacobian = lambda self: rule
     if args.no_curvature:
         from railjax.continuation import _palc
@@ -135,6 +143,7 @@ def main():
         "jacobian_sparsity": args.jacobian_sparsity,
         "jacobian_sparsity_used": diag["cycles"].get("jacobian_sparsity"),
         "cycle_ds_max": args.cycle_ds_max, "curvature": not args.no_curvature,
+        "chord": args.chord,
         "coarse": not args.no_coarse, "refresh": args.refresh,
         "result": str(res.result),
         "cycle_result": diag["cycles"]["result"], "p_last": steps[-1]["p"] if steps else None,

@@ -9,14 +9,15 @@ flow 100x looser), jit-compiled, warm, median of `--repeats`:
 - `freeze`: the adaptive step grid at the predicted point (one Tsit5 rtol 1e-10 solve);
 - the residual on that grid (a fine chord iteration) and on the Jacobians' coarse grid (a
   coarse one, `Chord(coarse=True)`);
-- `jacobian_at` (the variational solve alone: the closing Jacobian of a coarse chord) and
-  `residual_and_jacobian` (with the fine residual: a Newton iteration);
+- the coarse level's `residual_and_jacobian` (the variational solve alone, whose end point
+  is the coarse residual: a Jacobian of the two-level corrector) and the fine problem's
+  (with the fine residual beside it: a Newton iteration of the one-level corrector);
 - `observe` (the Floquet multipliers and the amplitude integration).
 
     python benchmarks/step_anatomy.py [--model coach-3d] [--speed 150] [--repeats 5]
 
 -> `results/step_anatomy_<model>.json`. A step's cost is then about `freeze + k_c coarse
-+ k_f fine + jacobian_at + observe` for a converged coarse chord of `k_c` and `k_f`
++ k_f fine + coarse Jacobian + observe` for a converged coarse chord of `k_c` and `k_f`
 iterations, against `freeze + k fine + residual_and_jacobian + observe` without the
 coarse level.
 """
@@ -108,8 +109,9 @@ def main():
                                        (grid, u, p), args.repeats)
     _, rows["coarse_residual_s"] = timed(jax.jit(lambda g, u, p: on(g).residual(u, p)),
                                          (coarse_grid, u, p), args.repeats)
-    jac, rows["jacobian_at_s"] = timed(jax.jit(lambda g, u, p: on(g).jacobian_at(u, p)),
-                                       (grid, u, p), args.repeats)
+    jac, rows["coarse_jacobian_s"] = timed(
+        jax.jit(lambda g, u, p: on(g).coarse().residual_and_jacobian(u, p)[1]), (grid, u, p),
+        args.repeats)
     _, rows["residual_and_jacobian_s"] = timed(
         jax.jit(lambda g, u, p: on(g).residual_and_jacobian(u, p)), (grid, u, p),
         args.repeats)

@@ -47,7 +47,8 @@ def test_chord_iteration_flags(broyden):
     np.testing.assert_allclose(sol.value, np.linalg.solve(a, b), atol=1e-14)
     bad = chord(fn, jnp.zeros(2), jax.scipy.linalg.lu_factor(-a), **kw)
     assert not bool(bad.converged) and bool(bad.diverged)
-    np.testing.assert_array_equal(bad.value, np.zeros(2))  # back to the start
+    # The step that doubled the residual is undone: back to the start.
+    np.testing.assert_array_equal(bad.value, np.zeros(2))
     skipped = chord(fn, jnp.zeros(2), jax.scipy.linalg.lu_factor(a), skip=True, **kw)
     assert int(skipped.num_steps) == 0 and not bool(skipped.converged)
 

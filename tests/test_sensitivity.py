@@ -265,8 +265,7 @@ def test_the_coarse_chord_lands_on_the_fine_residual_of_exact_cycles():
     np.testing.assert_allclose(np.asarray(cb.period[:k]), 2 * np.pi / (1 + 0.1 * r2),
                                rtol=0, atol=1e-9)
 
-    # The coarse problem is the residual on the Jacobians' grid, and `jacobian_at` is the
-    # Jacobian that `residual_and_jacobian` returns.
+    # The coarse problem is the residual on the Jacobians' grid.
     sp = cb.jacobian_sparsity
     jflow = rj.Flow(dfx.Tsit5(), rtol=1e-8, atol=1e-10)
     problem = rj.periodic.CycleProblem(forced_field, params, mu_lens, SECTION, flow,
@@ -286,8 +285,13 @@ def test_the_coarse_chord_lands_on_the_fine_residual_of_exact_cycles():
     fine_res = float(jnp.max(jnp.abs(frozen.residual(u, p))))
     coarse_res = float(jnp.max(jnp.abs(coarse.residual(u, p))))
     assert fine_res < 1e-9 and 1e-12 < coarse_res < 1e-6
-    np.testing.assert_array_equal(np.asarray(frozen.jacobian_at(u, p)),
+    # Its `residual_and_jacobian` is the variational solve alone: the fine problem's
+    # Jacobian, and the coarse residual from the same solve's end point.
+    res_c, jac_c = coarse.residual_and_jacobian(u, p)
+    np.testing.assert_array_equal(np.asarray(jac_c),
                                   np.asarray(frozen.residual_and_jacobian(u, p)[1]))
+    np.testing.assert_allclose(np.asarray(res_c), np.asarray(coarse.residual(u, p)),
+                               rtol=0, atol=1e-15)
     # A correction from a guess (the start of a branch) takes the Jacobians on the whole
     # grid: its iterates may leave the orbit the grid was made for.
     started = problem.freeze(u, p, True)

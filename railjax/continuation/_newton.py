@@ -158,10 +158,14 @@ class Chord(eqx.Module):
     A chord iteration that stalls (a contraction rate `|dz_k| / |dz_{k-1}| > max_contraction`
     in the weighted arclength norm, unless the residual fell tenfold in that iteration; a
     non-finite iterate; or `max_iterations` without convergence) falls back to Newton's
-    method within the same step, from the chord's last iterate while it was contracting,
-    from the predictor if it diverged. With `refresh=True` it is first restarted once with
-    a fresh Jacobian: the bordered Jacobian at that iterate, frozen for a second chord
-    iteration of the same budget.
+    method within the same step, from the chord's last iterate before the step that
+    stalled it (or the one before, where that step raised the residual). A Broyden step
+    that would stall the chord is first replaced by the frozen Jacobian's step from the
+    same iterate (see `chord`): on the coach's branch one such spike in an otherwise
+    contracting chord had sent a third of the steps to Newton's method (96 steps and 176
+    Jacobians with the replacement, 118 and 239 without). With `refresh=True` it is first
+    restarted once with a fresh Jacobian: the bordered Jacobian at that iterate, frozen for
+    a second chord iteration of the same budget.
     Only if that one stalls too does the step fall back to Newton's method, from the second
     chord's last iterate. A refreshed step costs two Jacobians (the refresh and the closing
     one) where Newton's method from the stalled chord takes two to four; but the step
@@ -204,17 +208,17 @@ class Chord(eqx.Module):
       by `run_continuation_scan`) the refresh is a `lax.cond` on a batched flag, which
       evaluates that Jacobian in every step: pass `refresh=False` there.
     - `coarse`: where the problem has a coarse level (`problem.coarse()`: a shooting
-      residual on the Jacobians' strided grid, `CycleProblem.jacobian_stride`), iterate on
-      it first and on the problem's own residual from its result, each from the frozen
-      Jacobian (default `True`). The coarse residual costs a fraction of the fine one and the
-      frozen Jacobian is its exact derivative at the previous point; the fine iterations
-      then correct the coarse grid's error, one or two of them. A converged chord's result
-      is then the point (it passed the Cauchy test on the fine residual), and only the
-      Jacobian is evaluated there (`problem.jacobian_at`), not the fine residual that the
-      closing Newton iteration would need as well; a stalled one falls back as above. The
-      step-length rule counts the coarse iterations only (the coarse grid's error, which the
-      fine ones correct, does not shrink with the step).
-      Both paths are a `lax.cond` (under `jax.vmap` each would be evaluated).
+      residual on the Jacobians' strided grid, `CycleProblem.jacobian_stride`), correct on
+      it first and on the problem's own residual after (default `True`): the chord on the
+      coarse residual from the frozen Jacobian (its exact derivative at the previous
+      point); Newton's method on the coarse residual from there, which evaluates only the
+      new Jacobian where the chord converged and is the fallback where it stalled (the
+      coarse residual comes free with each Jacobian from the variational solve, and
+      Newton's method converges quadratically on it); then the chord on the fine residual
+      from the coarse solution with the new Jacobian, whose result is the point (the
+      grids' difference: one or two fine residuals). The step-length rule counts the
+      coarse iterations only (the coarse grid's error, which the fine ones correct, does
+      not shrink with the step). `refresh` does not apply to this path.
     """
 
     max_iterations: int = 10
@@ -232,12 +236,12 @@ class Chord(eqx.Module):
 
 class ChordSolution(eqx.Module):
     """`value` (the last iterate, or the start if the iteration diverged), `num_steps`
-    (residual evaluations), `num_coarse` (of those, on the coarse level of a two-level
-    chord), `converged`, `diverged`."""
+    (residual evaluations), `rate` (the largest contraction rate `|dz_k|_W / |dz_{k-1}|_W`
+    of its iterations, 0 after one), `converged`, `diverged`."""
 
     value: Float[Array, " m"]
     num_steps: Int[Array, ""]
-    num_coarse: Int[Array, ""]
+    rate: Float[Array, ""]
     converged: Bool[Array, ""]
     diverged: Bool[Array, ""]
 
@@ -248,19 +252,17 @@ _RESIDUAL_DROP = 0.1
 
 def chord(fn, z0: Array, lu, *, rtol: float | Scalar, atol: float | Scalar, max_steps: int,
           max_contraction: float, weights: Array, f_atol: float | Scalar | None = None,
-          skip: Bool[Array, ""] | bool = False, broyden: bool = False,
-          two_level: bool = False) -> ChordSolution:
+          skip: Bool[Array, ""] | bool = False, broyden: bool = False) -> ChordSolution:
     """The chord iteration `z <- z - J0^{-1} fn(z)` from `z0`; never raises.
 
     **Arguments:**
 
     - `fn`: the residual, `fn(z)` of the shape of `z`; evaluated once per iteration, primal
-      only. With `two_level`, `fn(z, fine)` (`fine` a traced bool): a coarse
-      approximation of the residual where `fine` is false.
+      only.
     - `z0`: the start.
     - `lu`: `jax.scipy.linalg.lu_factor(J0)` of the frozen Jacobian.
     - `rtol`, `atol`, `f_atol`: the Cauchy termination test of `newton`.
-    - `max_steps`: iterations allowed (per level).
+    - `max_steps`: iterations allowed.
     - `max_contraction`: stop (not converged) when the step's rate `|dz_k|_W / |dz_{k-1}|_W`
       exceeds it, unless the residual fell tenfold (`max |F_k| < 0.1 max |F_{k-1}|`).
     - `weights`: the weights `W` of the norm `|dz|_W = sqrt(sum(W dz^2))` of that rate.
@@ -268,79 +270,84 @@ def chord(fn, z0: Array, lu, *, rtol: float | Scalar, atol: float | Scalar, max_
     - `broyden`: update the inverse of `J0` by Broyden's rank-one secant rule after every
       iteration ("good" Broyden, Sherman-Morrison form, `O(m^2)` an iteration): still one
       primal residual an iteration, but superlinear instead of linear convergence.
-    - `two_level`: iterate on the coarse residual until it passes the test, then on the
-      fine one from there, the rate test and Broyden's inverse restarted (from `J0^{-1}`:
-      the coarse updates fit the inverse along the coarse steps only). One loop and one
-      call of `fn`, so the residual's program is compiled once.
 
-    **Returns:** a `ChordSolution`. `diverged` (a step's rate of at least 1 without a
-    tenfold fall of the residual, or a non-finite iterate) resets `value` to `z0`;
-    otherwise `value` is the last iterate. `converged` means the fine level's.
+    **Returns:** a `ChordSolution`. A step that would stall the iteration (its rate above
+    `max_contraction` without a tenfold fall of the residual, or a non-finite iterate) is
+    not taken: `value` is the last iterate, or the one before it if the last step raised
+    the residual. `diverged`: that step's rate was at least 1, or it was not finite.
+    With `broyden`, a step of the updated inverse that would stall is first replaced by
+    the frozen Jacobian's step from the same iterate (and the updates restart from it):
+    Broyden's updates now and then produce one step far too long in the middle of a
+    contracting iteration.
     """
     f_atol = atol if f_atol is None else f_atol
     z0 = jnp.asarray(z0)
     skip = jnp.asarray(skip, dtype=bool)
     dtype = z0.dtype
     m = z0.shape[0]
-    i32 = jnp.int32
     if broyden:
         h0 = jax.scipy.linalg.lu_solve(lu, jnp.eye(m, dtype=dtype))
     else:
         h0 = jnp.zeros((0, 0), dtype)
-    budget = 2 * max_steps if two_level else max_steps
 
     def cond(c):
-        k, j, level, _, _, _, converged, stalled, _, _, _, _ = c
-        within = (k < budget) & (j < max_steps)
-        return within & ~converged & ~stalled & ~skip
+        k, _, _, _, converged, stalled, _, _, _, _ = c
+        return (k < max_steps) & ~converged & ~stalled & ~skip
 
     def body(c):
-        k, j, level, k_coarse, z, prev, _, _, _, h, f_old, s_old = c
-        f = fn(z, level == 1) if two_level else fn(z)
+        k, z, prev, rate, _, _, _, h, f_old, s_old = c
+        f = fn(z)
+        f_max = jnp.max(jnp.abs(f))
+        # The residual's rate (0 at the first iteration, where f_old is a placeholder).
+        rho = jnp.where(k > 0, f_max / jnp.max(jnp.abs(f_old)), 0.0)
+        # A step that grows while the residual falls tenfold is no sign of divergence
+        # (Broyden's update mending a poor frozen Jacobian): the iteration stalls on the
+        # step's rate only where the residual did not fall that much.
+        fell = rho < _RESIDUAL_DROP
+
+        def measure(dz):
+            size = jnp.sqrt(jnp.sum(weights * dz * dz))
+            theta = size / prev  # prev = inf at the first iteration
+            z_new = z - dz
+            finite = jnp.all(jnp.isfinite(z_new)) & jnp.all(jnp.isfinite(f))
+            small = jnp.max(jnp.abs(dz) / (atol + rtol * jnp.abs(z_new))) < 1.0
+            passed = finite & small & (f_max < f_atol)
+            bad = ~finite | (~passed & (theta > max_contraction) & ~fell)
+            return z_new, size, theta, finite, passed, bad
+
         if broyden:
             # Secant condition h y = s for the last step s = z_k - z_{k-1}, y = f_k - f_{k-1}.
             y = f - f_old
             hy = h @ y
             den = jnp.dot(s_old, hy)
-            use = (j > 0) & jnp.isfinite(den) & (jnp.abs(den) > 1e-300)
+            use = (k > 0) & jnp.isfinite(den) & (jnp.abs(den) > 1e-300)
             upd = jnp.outer(s_old - hy, s_old @ h) / jnp.where(use, den, 1.0)
             h = jnp.where(use & jnp.all(jnp.isfinite(upd)), h + upd, h)
-            dz = h @ f
+            z_new, size, theta, finite, passed, bad = measure(h @ f)
+            # Broyden's updates now and then make one step far too long (a rate of 2-15
+            # in the middle of a contracting iteration, on the coach's branch): that step
+            # is replaced by the frozen Jacobian's, and the updates start again from it.
+            spike = bad
+            plain = measure(h0 @ f)
+            h = jnp.where(spike, h0, h)
+            z_new, size, theta, finite, passed, bad = jax.tree_util.tree_map(
+                lambda a, b: jnp.where(spike, a, b), plain,
+                (z_new, size, theta, finite, passed, bad))
         else:
-            dz = jax.scipy.linalg.lu_solve(lu, f)
-        z_new = z - dz
-        finite = jnp.all(jnp.isfinite(z_new)) & jnp.all(jnp.isfinite(f))
-        size = jnp.sqrt(jnp.sum(weights * dz * dz))
-        theta = size / prev  # prev = inf at the first iteration of a level
-        # The residual's rate (0 at a level's first iteration, where f_old is a placeholder).
-        f_max = jnp.max(jnp.abs(f))
-        rho = jnp.where(j > 0, f_max / jnp.max(jnp.abs(f_old)), 0.0)
-        small = jnp.max(jnp.abs(dz) / (atol + rtol * jnp.abs(z_new))) < 1.0
-        passed = finite & small & (f_max < f_atol)
-        # A step that grows while the residual falls tenfold is no sign of divergence
-        # (Broyden's update mending a poor frozen Jacobian): the iteration diverges or
-        # stalls on the step's rate only where the residual did not fall that much.
-        fell = rho < _RESIDUAL_DROP
-        diverged = ~finite | (~passed & ~(theta < 1.0) & ~fell)
-        stalled = diverged | (~passed & (theta > max_contraction) & ~fell)
-        z_next = jnp.where(finite, z_new, z)
-        if not two_level:
-            return (k + 1, j + 1, level, k_coarse, z_next, size, passed, stalled, diverged,
-                    h, f, -dz)
-        # The coarse level passed: the fine one starts from its result afresh.
-        switch = passed & (level == 0)
-        converged = passed & (level == 1)
-        return (k + 1, jnp.where(switch, 0, j + 1), jnp.where(switch, 1, level),
-                jnp.where(level == 0, k + 1, k_coarse), z_next,
-                jnp.where(switch, jnp.inf, size), converged, stalled, diverged,
-                jnp.where(switch, h0, h), jnp.where(switch, 0.0, f),
-                jnp.where(switch, 0.0, -dz))
+            z_new, size, theta, finite, passed, bad = measure(
+                jax.scipy.linalg.lu_solve(lu, f))
+        # A bad step is not taken: the result is the last iterate, or the one before it
+        # where the last step raised the residual.
+        diverged = bad & (~finite | ~(theta < 1.0))
+        rate = jnp.where(bad, rate, jnp.maximum(rate, theta))
+        keep = jnp.where(rho > 1.0, z - s_old, z)
+        return (k + 1, jnp.where(bad, keep, z_new), size, rate, passed, bad, diverged, h, f,
+                z_new - z)
 
-    zero = jnp.zeros((), i32)
-    init = (zero, zero, zero, zero, z0, jnp.full((), jnp.inf, dtype), jnp.asarray(False),
-            jnp.asarray(False), jnp.asarray(False), h0, jnp.zeros_like(z0),
-            jnp.zeros_like(z0))
-    k, _, _, k_coarse, z, _, converged, _, diverged, _, _, _ = jax.lax.while_loop(
-        cond, body, init)
-    return ChordSolution(value=jnp.where(diverged, z0, z), num_steps=k,
-                         num_coarse=k_coarse, converged=converged, diverged=diverged)
+    zero = jnp.zeros((), jnp.int32)
+    init = (zero, z0, jnp.full((), jnp.inf, dtype), jnp.zeros((), dtype),
+            jnp.asarray(False), jnp.asarray(False), jnp.asarray(False), h0,
+            jnp.zeros_like(z0), jnp.zeros_like(z0))
+    k, z, _, rate, converged, _, diverged, _, _, _ = jax.lax.while_loop(cond, body, init)
+    return ChordSolution(value=z, num_steps=k, rate=rate,
+                         converged=converged, diverged=diverged)

@@ -159,7 +159,7 @@ class PALC(eqx.Module):
         t = jnp.linalg.solve(a, rhs)
         return t / jnp.sqrt(jnp.sum(w * t * t))
 
-    def _point(self, problem, u, p, jac, tau_old, w):
+    def _point(self, problem, u, p, jac, tau_old, w, ok=None, observed_old=None):
         # One factorisation gives the tangent and the bordered determinant: with
         # `A = [G_z; (W tau_old)^T]` and `t = A^{-1} e_m`, `[G_z; (W tau)^T]` is `A` plus
         # `e_m (W tau - W tau_old)^T`, so by the matrix determinant lemma its determinant is
@@ -180,9 +180,127 @@ class PALC(eqx.Module):
         # Sign-preserving and scale-free: its sign flips at a simple branch point, not at a
         # regular fold.
         det = sign * jnp.exp(logabs / jac.shape[1])
-        observed = problem.observe(u, p, jac[:, :-1])
+        if ok is None:
+            observed = problem.observe(u, p, jac[:, :-1])
+        else:
+            # Not for a failed step (a shooting problem's observables integrate an orbit).
+            observed = jax.lax.cond(ok, lambda: problem.observe(u, p, jac[:, :-1]),
+                                    lambda: observed_old)
         tests = jnp.stack([tau[-1], det])
         return tau, observed, tests
+
+    # -- correctors -------------------------------------------------------------------------
+
+    @staticmethod
+    def _bordered(problem, z_pred, wtau):
+        """The corrector's system `[G(z); <W tau, z - z_pred>]` and its value and Jacobian."""
+        m = z_pred.shape[0] - 1
+
+        def system(zz):
+            arc = jnp.dot(wtau, zz - z_pred)
+            return jnp.concatenate([problem.residual(zz[:m], zz[m]), arc[None]])
+
+        def value_and_jac(zz, with_value=True):
+            del with_value  # the value comes with the Jacobian (or is dropped by `newton`)
+            g, jac_g = problem.residual_and_jacobian(zz[:m], zz[m])
+            arc = jnp.dot(wtau, zz - z_pred)
+            return (jnp.concatenate([g, arc[None]]),
+                    jnp.concatenate([jac_g, wtau[None, :]], axis=0))
+
+        return system, value_and_jac
+
+    def _chord_kw(self, rule: Chord, w):
+        return dict(rtol=self.corrector.rtol, atol=self.corrector.atol,
+                    max_steps=rule.max_iterations, max_contraction=rule.max_contraction,
+                    weights=w, broyden=rule.broyden)
+
+    @staticmethod
+    def _frozen_lu(jac_prev, wtau, first):
+        # The bordered Jacobian at the previous point, frozen for this step (the start has
+        # none: there the chord is skipped and Newton corrects from the predictor).
+        m = jac_prev.shape[0]
+        a0 = jnp.concatenate([jac_prev, wtau[None, :]], axis=0)
+        a0 = jnp.where(first, jnp.eye(m + 1, dtype=a0.dtype), a0)
+        return jax.scipy.linalg.lu_factor(a0)
+
+    def _one_level(self, problem, rule, z_pred, wtau, w, jac_prev, first):
+        """Newton's method, or the chord and Newton's method from its result (`Chord`)."""
+        m = z_pred.shape[0] - 1
+        dtype = z_pred.dtype
+        system, value_and_jac = self._bordered(problem, z_pred, wtau)
+        n_refresh = jnp.zeros((), jnp.int32)
+        if isinstance(rule, Chord):
+            chord_kw = self._chord_kw(rule, w)
+            ch = chord(system, z_pred, self._frozen_lu(jac_prev, wtau, first), skip=first,
+                       **chord_kw)
+            z_start, n_residual = ch.value, ch.num_steps
+            if rule.refresh:
+                # A stalled chord restarts once from its last iterate with the Jacobian
+                # there (one more Jacobian, evaluated only on this path).
+                need = ~first & ~ch.converged
+                eye = jnp.eye(m + 1, dtype=dtype)
+                a1 = jax.lax.cond(need, lambda zz: value_and_jac(zz)[1], lambda zz: eye,
+                                  z_start)
+                a1 = jnp.where(jnp.all(jnp.isfinite(a1)), a1, eye)
+                ch2 = chord(system, z_start, jax.scipy.linalg.lu_factor(a1), skip=~need,
+                            **chord_kw)
+                z_start = jnp.where(need, ch2.value, z_start)
+                n_residual = n_residual + ch2.num_steps
+                n_refresh = need.astype(jnp.int32)
+            n_extra = self._chord_count(rule, ch.converged, ch.num_steps, first) + n_refresh
+        else:
+            z_start, n_residual, n_extra = z_pred, jnp.zeros((), jnp.int32), 0
+        # Newton from the chord's result: one iteration (one Jacobian at the new point) when
+        # a chord converged, the fallback when it stalled, the whole correction otherwise.
+        sol = newton(system, z_start, rtol=self.corrector.rtol, atol=self.corrector.atol,
+                     max_steps=self.max_newton, value_and_jac=lambda zz: value_and_jac(zz),
+                     max_growth=self.max_growth, stall_ratio=self.stall_ratio)
+        return sol.value, sol, n_residual, sol.num_steps, n_refresh, sol.num_steps + n_extra
+
+    @staticmethod
+    def _chord_count(rule: Chord, converged, k, first):
+        # The step-length rule counts Newton iterations: a converged chord of k iterations
+        # counts as ceil(k / 2) (its closing Newton iteration, which only evaluates the new
+        # Jacobian, not at all), a fallback as the whole chord budget plus its Newton
+        # iterations.
+        n_extra = jnp.where(converged, (k + 1) // 2 - 1, (rule.max_iterations + 1) // 2)
+        return jnp.where(first, 0, n_extra)
+
+    def _two_level(self, problem, coarse, rule, z_pred, wtau, w, jac_prev, first):
+        """The corrector of a problem with a coarse level (`Chord.coarse`).
+
+        1. The chord on the coarse residual from the predictor, with the frozen Jacobian of
+           the previous point (the exact derivative of the coarse residual there).
+        2. Newton's method on the coarse residual from the chord's result: where the chord
+           converged, one iteration that only evaluates the Jacobian there; where it
+           stalled, the fallback, which converges quadratically (its Jacobians are the
+           coarse residual's exact derivative, and the coarse residual comes free with them:
+           the variational solve integrates it). Newton's method on the fine residual with
+           these Jacobians converges only linearly, at the rate of the grids' mismatch:
+           on coach-3d's flange orbits it took up to ten Jacobians a step.
+        3. The chord on the fine residual from there, with that Jacobian (the coarse
+           solution is off the fine one by the coarse grid's error, and that Jacobian is
+           off the fine residual's derivative by the grids' mismatch only: one or two fine
+           residuals). Its result is the point.
+        """
+        m = z_pred.shape[0] - 1
+        dtype = z_pred.dtype
+        chord_kw = self._chord_kw(rule, w)
+        coarse_system, coarse_value_and_jac = self._bordered(coarse, z_pred, wtau)
+        fine_system, _ = self._bordered(problem, z_pred, wtau)
+        ch = chord(coarse_system, z_pred, self._frozen_lu(jac_prev, wtau, first),
+                   skip=first, **chord_kw)
+        sol = newton(coarse_system, ch.value, rtol=self.corrector.rtol,
+                     atol=self.corrector.atol, max_steps=self.max_newton,
+                     value_and_jac=coarse_value_and_jac, max_growth=self.max_growth,
+                     stall_ratio=self.stall_ratio, accept_start=ch.converged & ~first)
+        eye = jnp.eye(m + 1, dtype=dtype)
+        a1 = jnp.where(jnp.all(jnp.isfinite(sol.jac)), sol.jac, eye)
+        fine = chord(fine_system, sol.value, jax.scipy.linalg.lu_factor(a1),
+                     skip=~sol.converged, **chord_kw)
+        n_adapt = sol.num_steps + self._chord_count(rule, ch.converged, ch.num_steps, first)
+        return (fine.value, sol, ch.num_steps + fine.num_steps, ch.num_steps, n_adapt,
+                sol.converged & fine.converged)
 
     # -- protocol ---------------------------------------------------------------------------
 
@@ -257,115 +375,23 @@ class PALC(eqx.Module):
         # One problem for the whole step (a shooting problem's frozen step grid).
         problem = problem.freeze(z_pred[:m], z_pred[m], first)
 
-        def corrector_system(zz):
-            arc = jnp.dot(wtau, zz - z_pred)
-            return jnp.concatenate([problem.residual(zz[:m], zz[m]), arc[None]])
-
-        def corrector_value_and_jac(zz):
-            g, jac_g = problem.residual_and_jacobian(zz[:m], zz[m])
-            arc = jnp.dot(wtau, zz - z_pred)
-            return (jnp.concatenate([g, arc[None]]),
-                    jnp.concatenate([jac_g, wtau[None, :]], axis=0))
-
         rule = self.rule_for(problem)
-        n_refresh = jnp.zeros((), jnp.int32)
-        # The chord's result is taken as the point, with the Jacobian alone evaluated
-        # there, where the problem has a coarse level (see `Chord.coarse`).
-        take_chord = jnp.asarray(False)
-        n_coarse = jnp.zeros((), jnp.int32)
         coarse = problem.coarse() if isinstance(rule, Chord) and rule.coarse else None
-        if isinstance(rule, Chord):
-            chord_kw = dict(rtol=self.corrector.rtol, atol=self.corrector.atol,
-                            max_steps=rule.max_iterations,
-                            max_contraction=rule.max_contraction, weights=w,
-                            broyden=rule.broyden)
-            # The bordered Jacobian at the previous point, frozen for this step (the start
-            # has none: there the chord is skipped and Newton corrects from the predictor).
-            a0 = jnp.concatenate([state.jac, wtau[None, :]], axis=0)
-            a0 = jnp.where(first, jnp.eye(m + 1, dtype=dtype), a0)
-            lu0 = jax.scipy.linalg.lu_factor(a0)
-            if coarse is None:
-                ch = chord(corrector_system, z_pred, lu0, skip=first, **chord_kw)
-                k_chord = ch.num_steps
-            else:
-                if (jax.tree_util.tree_structure(coarse)
-                        != jax.tree_util.tree_structure(problem)):
-                    raise ValueError("problem.coarse() must return a problem of the same "
-                                     "structure (a pytree with the same leaves' layout)")
-
-                def level_system(zz, fine):
-                    # One residual call for both levels: the leaves in which the two
-                    # problems differ (the step grid) chosen by the traced level.
-                    at = jax.tree_util.tree_map(
-                        lambda a, b: a if a is b else jnp.where(fine, a, b), problem, coarse)
-                    arc = jnp.dot(wtau, zz - z_pred)
-                    return jnp.concatenate([at.residual(zz[:m], zz[m]), arc[None]])
-
-                # On the coarse residual first (the frozen Jacobian is its derivative),
-                # then on the fine one from there, from the frozen inverse again (on the
-                # coach Broyden's inverse as the coarse iterations left it did not reduce
-                # the fine residual in a third of the steps; the frozen one took 1-2).
-                ch = chord(level_system, z_pred, lu0, skip=first, two_level=True,
-                           **chord_kw)
-                # The fine iterations correct the coarse grid's error, which does not
-                # depend on the step length: the step-length rule sees the coarse count.
-                k_chord = ch.num_coarse
-                n_coarse = ch.num_coarse
-                take_chord = ch.converged & ~first
-            z_start, n_residual = ch.value, ch.num_steps
-            if rule.refresh:
-                # A stalled chord restarts once from its last iterate with the Jacobian
-                # there (one more Jacobian, evaluated only on this path).
-                need = ~first & ~ch.converged
-                eye = jnp.eye(m + 1, dtype=dtype)
-                a1 = jax.lax.cond(need, lambda zz: corrector_value_and_jac(zz)[1],
-                                  lambda zz: eye, z_start)
-                a1 = jnp.where(jnp.all(jnp.isfinite(a1)), a1, eye)
-                ch2 = chord(corrector_system, z_start, jax.scipy.linalg.lu_factor(a1),
-                            skip=~need, **chord_kw)
-                z_start = jnp.where(need, ch2.value, z_start)
-                n_residual = n_residual + ch2.num_steps
-                n_refresh = need.astype(jnp.int32)
-                take_chord = take_chord & ~need
-            # The step-length rule counts Newton iterations: a converged chord of k
-            # iterations counts as ceil(k / 2) (its closing Newton iteration, which only
-            # evaluates the new Jacobian, not at all), a fallback or a refreshed chord as
-            # the whole chord budget plus its Newton iterations (the refresh included).
-            n_extra = jnp.where(ch.converged, (k_chord + 1) // 2 - 1,
-                                (rule.max_iterations + 1) // 2 + n_refresh)
-            n_extra = jnp.where(first, 0, n_extra)
-        else:
-            z_start, n_residual, n_extra = z_pred, jnp.zeros((), jnp.int32), 0
-
         if coarse is not None:
-            # A converged two-level chord is the point: the iteration evaluates only the
-            # Jacobian there (the fine residual is skipped by a `lax.cond`).
-            def value_and_jac(zz, with_value):
-                jac_g = problem.jacobian_at(zz[:m], zz[m])
-                g = jax.lax.cond(with_value, lambda y: problem.residual(y[:m], y[m]),
-                                 lambda y: jnp.zeros((m,), dtype), zz)
-                arc = jnp.dot(wtau, zz - z_pred)
-                return (jnp.concatenate([g, arc[None]]),
-                        jnp.concatenate([jac_g, wtau[None, :]], axis=0))
-
-            accept = take_chord
+            z_new, sol, n_residual, n_coarse, n_adapt, converged = self._two_level(
+                problem, coarse, rule, z_pred, wtau, w, state.jac, first)
+            n_iter, n_refresh = sol.num_steps, jnp.zeros((), jnp.int32)
         else:
-            value_and_jac, accept = corrector_value_and_jac, None
-        # Newton from the chord's result: one iteration (one Jacobian at the new point) when
-        # a chord converged, the fallback when it stalled, the whole correction otherwise.
-        sol = newton(corrector_system, z_start, rtol=self.corrector.rtol,
-                     atol=self.corrector.atol, max_steps=self.max_newton,
-                     value_and_jac=value_and_jac, max_growth=self.max_growth,
-                     stall_ratio=self.stall_ratio, accept_start=accept)
-        z_new = sol.value
-        n_iter = sol.num_steps
-        n_adapt = n_iter + n_extra
+            z_new, sol, n_residual, n_iter, n_refresh, n_adapt = self._one_level(
+                problem, rule, z_pred, wtau, w, state.jac, first)
+            n_coarse = jnp.zeros((), jnp.int32)
+            converged = sol.converged
         # `[G_u | G_p]` from Newton's last linearisation, one converged step from `z_new`.
         jac = sol.jac[:m]
         finite_z = jnp.all(jnp.isfinite(z_new))
         dist = jnp.sqrt(jnp.sum(w * (z_new - z_pred) ** 2))
         ok = (
-            sol.converged
+            converged
             & finite_z
             & (first | (dist <= self.max_correction * jnp.abs(state.ds) + 1e-12))
             & (first | problem.admissible(z_new[:m], z_new[m], state.u, state.p))
@@ -374,7 +400,8 @@ class PALC(eqx.Module):
         # Evaluate the new point's Jacobian, tangent and spectrum; discarded if not ok.
         u_eval = jnp.where(ok, u_new, state.u)
         p_eval = jnp.where(ok, p_new, state.p)
-        tau, observed, tests = self._point(problem, u_eval, p_eval, jac, state.tau, w)
+        tau, observed, tests = self._point(problem, u_eval, p_eval, jac, state.tau, w, ok,
+                                           state.observed)
         ok = ok & jnp.all(jnp.isfinite(tau)) & jnp.all(jnp.isfinite(jac))
 
         def pick(new, old):

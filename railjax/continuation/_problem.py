@@ -101,19 +101,14 @@ class AbstractContinuationProblem(eqx.Module):
         return value_and_jacfwd(lambda z: self.residual(z[:m], z[m]),
                                 jnp.concatenate([u, p[None]]))
 
-    def jacobian_at(self, u: Array, p: Array) -> Array:
-        """`[G_u | G_p]` alone, `(m, m + 1)`, as `residual_and_jacobian` computes it; for a
-        problem whose residual is not a by-product of its Jacobian (a shooting Jacobian on a
-        coarser grid than the residual's) cheaper than both. Default: from
-        `residual_and_jacobian`."""
-        return self.residual_and_jacobian(u, p)[1]
-
     def coarse(self) -> "AbstractContinuationProblem | None":
-        """A cheaper approximation of this problem whose Jacobian is `jacobian`'s, or
-        `None` (default). PALC's chord corrector iterates on it first and on this problem
-        after (`Chord`): a shooting residual integrated on the Jacobians' coarser step grid
-        (`CycleProblem.jacobian_stride`) costs a fraction of the fine one, and the frozen
-        Jacobian is its exact derivative at the previous point."""
+        """A cheaper approximation of this problem, or `None` (default), whose
+        `residual_and_jacobian` gives its residual with the Jacobian that this problem's
+        `residual_and_jacobian` returns: that Jacobian is the coarse residual's exact
+        derivative. PALC's chord corrector iterates on it first and on this problem after
+        (`Chord.coarse`): a shooting residual integrated on the Jacobians' coarser step grid
+        (`CycleProblem.jacobian_stride`) costs a fraction of the fine one, and comes with
+        its Jacobian from one variational solve."""
         return None
 
     def freeze(self, u: Array, p: Array, start=False) -> "AbstractContinuationProblem":

@@ -442,11 +442,11 @@ class _NoiseWatch:
     or on the Newton step that the bordered Jacobian makes of the noise (its smallest
     singular value, 1e-3 there, magnifies the noise in the step), stopped that run at
     123.4 m/s.) At most one measurement
-    every 10 steps; it compiles one residual, and only when a stall is suspected. It
-    measures on the step's own problem: on a frozen step grid (`frozen_grid`, the default
-    above 20 states) the noise is round-off (1e-13 to 8e-13 along the coach's branch,
-    benchmarks/residual_noise.py) and the watch does not stop the run; coach-3d's default
-    run now passes 124.7 m/s.
+    every 10 steps; it compiles one residual, and only when a stall is suspected. On a
+    frozen step grid (`frozen_grid`, the default above 20 states) the noise is round-off
+    (1e-13 to 8e-13 along the coach's branch, benchmarks/residual_noise.py) and the watch
+    is not installed: it could not stop the run, and its compilation cost 44 s of the
+    coach's run where rejected steps clustered.
     """
 
     def __init__(self, problem, alg: PALC, ds_max: float, user=None):
@@ -1089,7 +1089,7 @@ def continue_cycles(
                 p_scale=p_scale if p_scale is not None else float(p_span[1] - p_span[0]) / 10,
             )
         watch = callback
-        if scheme is None:
+        if scheme is None and not frozen_grid:
             watch = _NoiseWatch(problem, alg, float(alg.stepsize.ds_max)
                                 if hasattr(alg.stepsize, "ds_max") else ds_max, callback)
         raw = run_continuation(problem, alg, u0, jnp.asarray(np.float64(p0)), p_span=p_span,

@@ -172,6 +172,9 @@ class CycleProblem(AbstractContinuationProblem):
     jacobian_stride: float | None = eqx.field(default=None, static=True)
     grid: Array | None = None
     jacobian_grid: Array | None = None
+    # Set by `coarse`: the residual's grid is the Jacobians' grid, so the variational solve
+    # that gives the Jacobian integrates the residual too.
+    on_jacobian_grid: bool = eqx.field(default=False, static=True)
 
     def params_at(self, p) -> Params:
         return set_param(self.params, self.where, p)
@@ -236,7 +239,7 @@ class CycleProblem(AbstractContinuationProblem):
 
     def _variational_residual_and_jacobian(self, u, p):
         y_t, jac = self._variational(u, p)
-        if self.jacobian_flow is None and self.grid is None:
+        if self.on_jacobian_grid or (self.jacobian_flow is None and self.grid is None):
             # The same flow and steps: its end point is the residual's.
             s = u[:-1]
             res = jnp.concatenate([y_t - s, self.section(s)[None]])
@@ -244,28 +247,17 @@ class CycleProblem(AbstractContinuationProblem):
             res = self.residual(u, p)
         return res, jac
 
-    def jacobian_at(self, u, p):
-        if self.jacobian_sparsity is not None:
-            return self._variational(u, p)[1]
-        if self.jacobian_flow is None:
-            return self.residual_and_jacobian(u, p)[1]
-        m = u.shape[0]
-
-        def loose(z):
-            return shooting_residual(self.jacobian_flow, self.vector_field, self.section,
-                                     z[:m], self.params_at(z[m]))
-
-        return jax.jacfwd(loose)(jnp.concatenate([u, p[None]]))
-
     def coarse(self) -> "CycleProblem | None":
         """On a frozen grid with the strided variational Jacobians (`jacobian_stride`):
         this problem on the Jacobians' grid, every `jacobian_stride`-th step of the
         residual's (its residual costs about that fraction of the fine one, and the
-        variational Jacobian is its exact derivative); else `None`."""
+        variational Jacobian is its exact derivative; its `residual_and_jacobian` takes
+        the residual from the variational solve's end point); else `None`."""
         grid = self._jacobian_grid()
         if grid is None or self.jacobian_sparsity is None:
             return None
-        return eqx.tree_at(lambda pr: pr.grid, self, grid)
+        return dataclasses.replace(self, grid=grid, jacobian_grid=grid,
+                                   on_jacobian_grid=True)
 
     def admissible(self, u, p, u_prev, p_prev):
         """Not an equilibrium: the field's speed at the section point has not fallen below
