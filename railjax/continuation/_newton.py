@@ -351,3 +351,130 @@ def chord(fn, z0: Array, lu, *, rtol: float | Scalar, atol: float | Scalar, max_
     k, z, _, rate, converged, _, diverged, _, _, _ = jax.lax.while_loop(cond, body, init)
     return ChordSolution(value=z, num_steps=k, rate=rate,
                          converged=converged, diverged=diverged)
+
+
+def refreshing_chord(fn, value_and_jac, z0: Array, jac0: Array, *, have_jac0,
+                     rtol: float | Scalar, atol: float | Scalar, max_steps: int,
+                     max_jacobians: int, max_contraction: float, weights: Array,
+                     broyden: bool = True, max_growth: float | None = None,
+                     stall_ratio: float | None = None
+                     ) -> tuple[NewtonSolution, Int[Array, ""]]:
+    """The chord iteration with a fresh Jacobian wherever it stalls; never raises.
+
+    From `z0`, the chord iteration of `chord` (Broyden's updates, the frozen step in place
+    of a stalling Broyden step) on the Jacobian `jac0` (square; used where `have_jac0`, a
+    traced flag, else the first iteration evaluates one at `z0`). Where the chord would
+    stall (the step's rate above `max_contraction` without a tenfold fall of the residual,
+    a non-finite step, or `max_steps` chord iterations on one Jacobian), the iterate is
+    kept and the next iteration evaluates the Jacobian there (`value_and_jac(z) -> (fn(z),
+    fn'(z))`) and takes Newton's step with it, the chord going on from there: a
+    Shamanskii-type iteration. A Newton step that passes `newton`'s Cauchy test ends it
+    (`value` that step's result, `jac` the Jacobian it was taken with, one converged step
+    away, as in `newton`); a chord step that passes it is followed by one more Jacobian,
+    at its result (`value`), which is the solution's `jac`.
+
+    It fails (`converged = False`, `stopped = True`) at a non-finite residual, where a
+    further Jacobian would exceed `max_jacobians`, where a Newton step is more than
+    `max_growth` times longer than the previous Newton step (2-norm: a diverging
+    iteration), or where the residual at a Jacobian is not below `stall_ratio` times the
+    residual at the previous one (no progress between Jacobians).
+
+    **Returns:** `(NewtonSolution, num_residuals)`: `num_steps` counts the Jacobians (the
+    closing one included), `num_residuals` the residual-only evaluations.
+    """
+    z0 = jnp.asarray(z0)
+    dtype = z0.dtype
+    m = z0.shape[0]
+    i32 = jnp.int32
+    eye = jnp.eye(m, dtype=dtype)
+    have_jac0 = jnp.asarray(have_jac0, dtype=bool)
+    inf = jnp.full((), jnp.inf, dtype)
+
+    def inverse(a):
+        h = jax.scipy.linalg.lu_solve(jax.scipy.linalg.lu_factor(a), eye)
+        return jnp.where(jnp.all(jnp.isfinite(h)), h, jnp.full_like(h, jnp.nan))
+
+    h_init = jax.lax.cond(have_jac0, inverse, jnp.zeros_like, jac0)
+
+    def cond(c):
+        return ~c["converged"] & ~c["failed"]
+
+    def body(c):
+        z, need = c["z"], c["need"]
+
+        def fresh(zz):
+            f, jac = value_and_jac(zz)
+            h = inverse(jac)
+            return f, jac, h, h
+
+        def stale(zz):
+            return fn(zz), c["jac"], c["h"], c["h_ref"]
+
+        f, jac, h, h_ref = jax.lax.cond(need, fresh, stale, z)
+        n_jac = c["n_jac"] + need.astype(i32)
+        n_res = c["n_res"] + (~need).astype(i32)
+        f_ok = jnp.all(jnp.isfinite(f))
+        f_max = jnp.max(jnp.abs(f))
+        fell = f_max < _RESIDUAL_DROP * jnp.max(jnp.abs(c["f_old"]))
+        prev = jnp.where(need, inf, c["prev"])  # the rate test restarts at a Jacobian
+
+        def measure(dz):
+            size = jnp.sqrt(jnp.sum(weights * dz * dz))
+            z_new = z - dz
+            finite = jnp.all(jnp.isfinite(z_new))
+            small = jnp.max(jnp.abs(dz) / (atol + rtol * jnp.abs(z_new))) < 1.0
+            passed = finite & f_ok & small & (f_max < atol)
+            bad = ~finite | (~passed & (size / prev > max_contraction) & ~fell)
+            return z_new, size, passed, bad
+
+        if broyden:
+            # Secant condition h y = s for the last step taken (none: s = 0, no update).
+            y = f - c["f_old"]
+            s_old = c["s_old"]
+            hy = h @ y
+            den = jnp.dot(s_old, hy)
+            use = ~need & jnp.isfinite(den) & (jnp.abs(den) > 1e-300)
+            upd = jnp.outer(s_old - hy, s_old @ h) / jnp.where(use, den, 1.0)
+            h = jnp.where(use & jnp.all(jnp.isfinite(upd)), h + upd, h)
+            z_new, size, passed, bad = measure(h @ f)
+            spike = bad
+            plain = measure(h_ref @ f)
+            h = jnp.where(spike, h_ref, h)
+            z_new, size, passed, bad = jax.tree_util.tree_map(
+                lambda a, b: jnp.where(spike, a, b), plain, (z_new, size, passed, bad))
+        else:
+            z_new, size, passed, bad = measure(h_ref @ f)
+        step = jnp.sqrt(jnp.sum((z_new - z) ** 2))
+        closing = need & c["closing"]  # the Jacobian at a converged chord's result
+        newton_done = need & ~c["closing"] & passed
+        converged = closing | newton_done
+        grew = jnp.asarray(False)
+        if max_growth is not None:
+            grew = need & ~closing & (step > max_growth * c["newton_step"])
+        stuck = jnp.asarray(False)
+        if stall_ratio is not None:
+            stuck = need & ~closing & (f_max > stall_ratio * c["f_at_jac"])
+        j = jnp.where(need, 0, c["j"] + 1)
+        refresh = ~converged & (bad | (~passed & (j >= max_steps)))
+        failed = ~converged & (~f_ok | grew | stuck | (refresh & (n_jac >= max_jacobians)))
+        take = ~closing & ~bad & ~grew & f_ok
+        return dict(
+            z=jnp.where(take, z_new, z), jac=jac, h=h, h_ref=h_ref,
+            prev=jnp.where(take, size, prev), f_old=f,
+            s_old=jnp.where(take, z_new - z, 0.0), j=j,
+            newton_step=jnp.where(need & take, step, c["newton_step"]),
+            f_at_jac=jnp.where(need, f_max, c["f_at_jac"]),
+            need=(passed & ~converged) | refresh, closing=passed & ~converged,
+            converged=converged, failed=failed, n_jac=n_jac, n_res=n_res,
+        )
+
+    init = dict(
+        z=z0, jac=jac0, h=h_init, h_ref=h_init, prev=inf, f_old=jnp.zeros_like(z0),
+        s_old=jnp.zeros_like(z0), j=jnp.zeros((), i32), newton_step=inf, f_at_jac=inf,
+        need=~have_jac0, closing=jnp.asarray(False), converged=jnp.asarray(False),
+        failed=jnp.asarray(False), n_jac=jnp.zeros((), i32), n_res=jnp.zeros((), i32),
+    )
+    c = jax.lax.while_loop(cond, body, init)
+    sol = NewtonSolution(value=c["z"], f=c["f_old"], jac=c["jac"], num_steps=c["n_jac"],
+                         converged=c["converged"], stopped=c["failed"])
+    return sol, c["n_res"]

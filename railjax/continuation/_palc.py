@@ -30,7 +30,7 @@ import optimistix as optx
 
 from .._custom_types import Array, Bool, Float, Int, PyTree
 from .._results import RESULTS
-from ._newton import Chord, FullNewton, chord, newton
+from ._newton import Chord, FullNewton, chord, newton, refreshing_chord
 from ._problem import AbstractContinuationProblem
 from ._stepsize import NewtonCountStepSize
 
@@ -269,37 +269,43 @@ class PALC(eqx.Module):
     def _two_level(self, problem, coarse, rule, z_pred, wtau, w, jac_prev, first):
         """The corrector of a problem with a coarse level (`Chord.coarse`).
 
-        1. The chord on the coarse residual from the predictor, with the frozen Jacobian of
-           the previous point (the exact derivative of the coarse residual there).
-        2. Newton's method on the coarse residual from the chord's result: where the chord
-           converged, one iteration that only evaluates the Jacobian there; where it
-           stalled, the fallback, which converges quadratically (its Jacobians are the
-           coarse residual's exact derivative, and the coarse residual comes free with them:
-           the variational solve integrates it). Newton's method on the fine residual with
-           these Jacobians converges only linearly, at the rate of the grids' mismatch:
-           on coach-3d's flange orbits it took up to ten Jacobians a step.
-        3. The chord on the fine residual from there, with that Jacobian (the coarse
-           solution is off the fine one by the coarse grid's error, and that Jacobian is
-           off the fine residual's derivative by the grids' mismatch only: one or two fine
-           residuals). Its result is the point.
+        1. On the coarse residual, the chord from the predictor with the frozen Jacobian of
+           the previous point (the coarse residual's exact derivative there), with a fresh
+           Jacobian wherever it stalls (`refreshing_chord`: Newton's step with it, and the
+           chord on from there; the coarse residual comes free with each Jacobian from the
+           variational solve), and one more Jacobian at its result. The fallback of the
+           one-level corrector, Newton's method, took three to four Jacobians where this
+           takes two, and on the fine residual with these Jacobians it converges only
+           linearly, at the rate of the grids' mismatch (up to ten Jacobians a step on
+           coach-3d's flange orbits).
+        2. The chord on the fine residual from the coarse solution with that last Jacobian
+           (the coarse solution is off the fine one by the coarse grid's error, and that
+           Jacobian is off the fine residual's derivative by the grids' mismatch only: one
+           or two fine residuals). Its result is the point.
         """
         m = z_pred.shape[0] - 1
         dtype = z_pred.dtype
-        chord_kw = self._chord_kw(rule, w)
         coarse_system, coarse_value_and_jac = self._bordered(coarse, z_pred, wtau)
         fine_system, _ = self._bordered(problem, z_pred, wtau)
-        ch = chord(coarse_system, z_pred, self._frozen_lu(jac_prev, wtau, first),
-                   skip=first, **chord_kw)
-        sol = newton(coarse_system, ch.value, rtol=self.corrector.rtol,
-                     atol=self.corrector.atol, max_steps=self.max_newton,
-                     value_and_jac=coarse_value_and_jac, max_growth=self.max_growth,
-                     stall_ratio=self.stall_ratio, accept_start=ch.converged & ~first)
+        a0 = jnp.concatenate([jac_prev, wtau[None, :]], axis=0)
+        a0 = jnp.where(first, jnp.eye(m + 1, dtype=dtype), a0)
+        sol, n_coarse = refreshing_chord(
+            coarse_system, coarse_value_and_jac, z_pred, a0, have_jac0=~first,
+            rtol=self.corrector.rtol, atol=self.corrector.atol,
+            max_steps=rule.max_iterations, max_jacobians=self.max_newton,
+            max_contraction=rule.max_contraction, weights=w, broyden=rule.broyden,
+            max_growth=self.max_growth, stall_ratio=self.stall_ratio)
         eye = jnp.eye(m + 1, dtype=dtype)
         a1 = jnp.where(jnp.all(jnp.isfinite(sol.jac)), sol.jac, eye)
         fine = chord(fine_system, sol.value, jax.scipy.linalg.lu_factor(a1),
-                     skip=~sol.converged, **chord_kw)
-        n_adapt = sol.num_steps + self._chord_count(rule, ch.converged, ch.num_steps, first)
-        return (fine.value, sol, ch.num_steps + fine.num_steps, ch.num_steps, n_adapt,
+                     skip=~sol.converged, **self._chord_kw(rule, w))
+        # The step-length rule: a chord of k coarse iterations closed by its one Jacobian
+        # counts as ceil(k / 2), one that needed fresh Jacobians as a fallback (the chord
+        # budget's half plus the Jacobians).
+        plain = sol.num_steps <= 1
+        n_adapt = jnp.where(plain, (n_coarse + 1) // 2,
+                            (rule.max_iterations + 1) // 2 + sol.num_steps)
+        return (fine.value, sol, n_coarse + fine.num_steps, n_coarse, n_adapt,
                 sol.converged & fine.converged)
 
     # -- protocol ---------------------------------------------------------------------------
