@@ -53,6 +53,50 @@ def test_chord_iteration_flags(broyden):
     assert int(skipped.num_steps) == 0 and not bool(skipped.converged)
 
 
+def test_refreshing_chord_counts():
+    """The chord with a fresh Jacobian where it stalls, on a linear map: exact frozen
+    Jacobian, one Jacobian (the closing one); wrong-signed or none, two (the refresh, whose
+    Newton step is exact, and the closing one); a diverging Newton iteration stops."""
+    from railjax.continuation._newton import refreshing_chord
+
+    a = jnp.array([[2.0, 1.0], [0.5, 3.0]])
+    b = jnp.array([1.0, -2.0])
+
+    def fn(z):
+        return a @ z - b
+
+    def value_and_jac(z):
+        return fn(z), a
+
+    kw = dict(rtol=1e-12, atol=1e-12, max_steps=10, max_jacobians=5, max_contraction=0.5,
+              weights=jnp.ones(2), max_growth=10.0, stall_ratio=0.5)
+    exact = np.linalg.solve(a, b)
+    for jac0, have, jacobians in [(a, True, 1), (-a, True, 2), (jnp.eye(2), False, 2)]:
+        sol, n_res = refreshing_chord(fn, value_and_jac, jnp.zeros(2), jac0,
+                                      have_jac0=jnp.asarray(have), **kw)
+        assert bool(sol.converged) and not bool(sol.stopped)
+        assert int(sol.num_steps) == jacobians
+        np.testing.assert_allclose(sol.value, exact, atol=1e-14)
+        np.testing.assert_array_equal(sol.jac, a)
+    # The residual-only evaluations: with the exact Jacobian, the step and the zero
+    # residual that passes the test; with the wrong one, also the step that diverged.
+    assert int(refreshing_chord(fn, value_and_jac, jnp.zeros(2), a, have_jac0=True,
+                                **kw)[1]) == 2
+    assert int(refreshing_chord(fn, value_and_jac, jnp.zeros(2), -a, have_jac0=True,
+                                **kw)[1]) == 3
+
+    # Newton on atan(x) from x0 = 2 diverges (2 -> -3.54 -> 13.95); the chord step from
+    # -3.54 with the Jacobian at 2 stalls (rate 1.17), so the second Jacobian is at -3.54,
+    # and its Newton step (17.5) is 3.2x the first (5.54): with max_growth 3 it stops.
+    def atan_vj(z):
+        return jnp.arctan(z), jnp.diag(1.0 / (1.0 + z * z))
+
+    sol, _ = refreshing_chord(jnp.arctan, atan_vj, jnp.asarray([2.0]), jnp.eye(1),
+                              have_jac0=jnp.asarray(False),
+                              **{**kw, "weights": jnp.ones(1), "max_growth": 3.0})
+    assert not bool(sol.converged) and bool(sol.stopped)
+
+
 def _subcritical_branch(rule, curvature=False):
     # The tangent predictor by default: the test compares the corrector rules, and the
     # curvature predictor changes the step lengths that the chord's Jacobian must reach

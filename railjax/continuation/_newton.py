@@ -357,7 +357,7 @@ def refreshing_chord(fn, value_and_jac, z0: Array, jac0: Array, *, have_jac0,
                      rtol: float | Scalar, atol: float | Scalar, max_steps: int,
                      max_jacobians: int, max_contraction: float, weights: Array,
                      broyden: bool = True, max_growth: float | None = None,
-                     stall_ratio: float | None = None
+                     stall_ratio: float | None = None, close=True, skip=False
                      ) -> tuple[NewtonSolution, Int[Array, ""]]:
     """The chord iteration with a fresh Jacobian wherever it stalls; never raises.
 
@@ -371,7 +371,9 @@ def refreshing_chord(fn, value_and_jac, z0: Array, jac0: Array, *, have_jac0,
     Shamanskii-type iteration. A Newton step that passes `newton`'s Cauchy test ends it
     (`value` that step's result, `jac` the Jacobian it was taken with, one converged step
     away, as in `newton`); a chord step that passes it is followed by one more Jacobian,
-    at its result (`value`), which is the solution's `jac`.
+    at its result (`value`), which is the solution's `jac`, where `close` (a traced flag;
+    otherwise `jac` is the one the chord iterated with, `jac0` if no fresh one was needed).
+    `skip` (traced): no iteration (`value = z0`, `jac = jac0`, not converged).
 
     It fails (`converged = False`, `stopped = True`) at a non-finite residual, where a
     further Jacobian would exceed `max_jacobians`, where a Newton step is more than
@@ -388,6 +390,8 @@ def refreshing_chord(fn, value_and_jac, z0: Array, jac0: Array, *, have_jac0,
     i32 = jnp.int32
     eye = jnp.eye(m, dtype=dtype)
     have_jac0 = jnp.asarray(have_jac0, dtype=bool)
+    close = jnp.asarray(close, dtype=bool)
+    skip = jnp.asarray(skip, dtype=bool)
     inf = jnp.full((), jnp.inf, dtype)
 
     def inverse(a):
@@ -397,7 +401,7 @@ def refreshing_chord(fn, value_and_jac, z0: Array, jac0: Array, *, have_jac0,
     h_init = jax.lax.cond(have_jac0, inverse, jnp.zeros_like, jac0)
 
     def cond(c):
-        return ~c["converged"] & ~c["failed"]
+        return ~c["converged"] & ~c["failed"] & ~skip
 
     def body(c):
         z, need = c["z"], c["need"]
@@ -447,7 +451,8 @@ def refreshing_chord(fn, value_and_jac, z0: Array, jac0: Array, *, have_jac0,
         step = jnp.sqrt(jnp.sum((z_new - z) ** 2))
         closing = need & c["closing"]  # the Jacobian at a converged chord's result
         newton_done = need & ~c["closing"] & passed
-        converged = closing | newton_done
+        open_done = ~need & passed & ~close  # a converged chord without the closing one
+        converged = closing | newton_done | open_done
         grew = jnp.asarray(False)
         if max_growth is not None:
             grew = need & ~closing & (step > max_growth * c["newton_step"])

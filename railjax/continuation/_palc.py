@@ -30,7 +30,7 @@ import optimistix as optx
 
 from .._custom_types import Array, Bool, Float, Int, PyTree
 from .._results import RESULTS
-from ._newton import Chord, FullNewton, chord, newton, refreshing_chord
+from ._newton import Chord, FullNewton, NewtonSolution, chord, newton, refreshing_chord
 from ._problem import AbstractContinuationProblem
 from ._stepsize import NewtonCountStepSize
 
@@ -281,32 +281,55 @@ class PALC(eqx.Module):
         2. The chord on the fine residual from the coarse solution with that last Jacobian
            (the coarse solution is off the fine one by the coarse grid's error, and that
            Jacobian is off the fine residual's derivative by the grids' mismatch only: one
-           or two fine residuals). Its result is the point.
+           or two fine residuals); its result is the point. Where it stalls, the Jacobian
+           of the fine residual itself (on its whole grid, `problem.coarse(whole=True)`)
+           takes over: where that mismatch is large (coach-3d near a torus point at
+           128.1 m/s) no step length made the chord converge.
+
+        Both levels run in one loop over the level, so that the residual and the
+        Jacobian are each compiled once.
         """
         m = z_pred.shape[0] - 1
         dtype = z_pred.dtype
-        coarse_system, coarse_value_and_jac = self._bordered(coarse, z_pred, wtau)
-        fine_system, _ = self._bordered(problem, z_pred, wtau)
+        whole = problem.coarse(whole=True)
+        if (whole is None or jax.tree_util.tree_structure(whole)
+                != jax.tree_util.tree_structure(coarse)):
+            raise ValueError("problem.coarse(whole=True) must return a problem of the "
+                             "structure of problem.coarse()")
         a0 = jnp.concatenate([jac_prev, wtau[None, :]], axis=0)
         a0 = jnp.where(first, jnp.eye(m + 1, dtype=dtype), a0)
-        sol, n_coarse = refreshing_chord(
-            coarse_system, coarse_value_and_jac, z_pred, a0, have_jac0=~first,
-            rtol=self.corrector.rtol, atol=self.corrector.atol,
-            max_steps=rule.max_iterations, max_jacobians=self.max_newton,
-            max_contraction=rule.max_contraction, weights=w, broyden=rule.broyden,
-            max_growth=self.max_growth, stall_ratio=self.stall_ratio)
-        eye = jnp.eye(m + 1, dtype=dtype)
-        a1 = jnp.where(jnp.all(jnp.isfinite(sol.jac)), sol.jac, eye)
-        fine = chord(fine_system, sol.value, jax.scipy.linalg.lu_factor(a1),
-                     skip=~sol.converged, **self._chord_kw(rule, w))
+        i32 = jnp.int32
+
+        def level(k, carry):
+            z, jac, have, ok, stopped, n_jac, n_res, counts = carry
+            fine = k == 1
+            # The leaves in which the two levels differ (the grids), chosen by the level.
+            on = jax.tree_util.tree_map(
+                lambda a, b: a if a is b else jnp.where(fine, b, a), coarse, whole)
+            system, value_and_jac = self._bordered(on, z_pred, wtau)
+            sol, n = refreshing_chord(
+                system, value_and_jac, z, jac, have_jac0=have, rtol=self.corrector.rtol,
+                atol=self.corrector.atol, max_steps=rule.max_iterations,
+                max_jacobians=self.max_newton, max_contraction=rule.max_contraction,
+                weights=w, broyden=rule.broyden, max_growth=self.max_growth,
+                stall_ratio=self.stall_ratio, close=~fine, skip=fine & ~ok)
+            counts = counts.at[k].set(n).at[k + 2].set(sol.num_steps)
+            return (sol.value, sol.jac, jnp.asarray(True), sol.converged,
+                    stopped | sol.stopped, n_jac + sol.num_steps, n_res + n, counts)
+
+        init = (z_pred, a0, ~first, jnp.asarray(True), jnp.asarray(False),
+                jnp.zeros((), i32), jnp.zeros((), i32), jnp.zeros((4,), i32))
+        z_new, jac, _, ok, stopped, n_jac, n_res, counts = jax.lax.fori_loop(0, 2, level,
+                                                                             init)
+        n_coarse, jac_coarse = counts[0], counts[2]
+        sol = NewtonSolution(value=z_new, f=jnp.zeros_like(z_new), jac=jac, num_steps=n_jac,
+                             converged=ok, stopped=stopped)
         # The step-length rule: a chord of k coarse iterations closed by its one Jacobian
         # counts as ceil(k / 2), one that needed fresh Jacobians as a fallback (the chord
         # budget's half plus the Jacobians).
-        plain = sol.num_steps <= 1
-        n_adapt = jnp.where(plain, (n_coarse + 1) // 2,
-                            (rule.max_iterations + 1) // 2 + sol.num_steps)
-        return (fine.value, sol, n_coarse + fine.num_steps, n_coarse, n_adapt,
-                sol.converged & fine.converged)
+        n_adapt = jnp.where(jac_coarse <= 1, (n_coarse + 1) // 2,
+                            (rule.max_iterations + 1) // 2 + jac_coarse)
+        return z_new, sol, n_res, n_coarse, n_adapt, ok
 
     # -- protocol ---------------------------------------------------------------------------
 

@@ -101,14 +101,18 @@ class AbstractContinuationProblem(eqx.Module):
         return value_and_jacfwd(lambda z: self.residual(z[:m], z[m]),
                                 jnp.concatenate([u, p[None]]))
 
-    def coarse(self) -> "AbstractContinuationProblem | None":
+    def coarse(self, whole=False) -> "AbstractContinuationProblem | None":
         """A cheaper approximation of this problem, or `None` (default), whose
         `residual_and_jacobian` gives its residual with the Jacobian that this problem's
         `residual_and_jacobian` returns: that Jacobian is the coarse residual's exact
         derivative. PALC's chord corrector iterates on it first and on this problem after
         (`Chord.coarse`): a shooting residual integrated on the Jacobians' coarser step grid
         (`CycleProblem.jacobian_stride`) costs a fraction of the fine one, and comes with
-        its Jacobian from one variational solve."""
+        its Jacobian from one variational solve. With `whole`, this problem itself with
+        the exact derivative of its residual as the Jacobian, a pytree of the same
+        structure as the coarse one (the corrector's fine level, where the coarse
+        Jacobian does not make the chord on this residual converge)."""
+        del whole
         return None
 
     def freeze(self, u: Array, p: Array, start=False) -> "AbstractContinuationProblem":

@@ -247,15 +247,19 @@ class CycleProblem(AbstractContinuationProblem):
             res = self.residual(u, p)
         return res, jac
 
-    def coarse(self) -> "CycleProblem | None":
+    def coarse(self, whole=False) -> "CycleProblem | None":
         """On a frozen grid with the strided variational Jacobians (`jacobian_stride`):
         this problem on the Jacobians' grid, every `jacobian_stride`-th step of the
         residual's (its residual costs about that fraction of the fine one, and the
         variational Jacobian is its exact derivative; its `residual_and_jacobian` takes
-        the residual from the variational solve's end point); else `None`."""
+        the residual from the variational solve's end point); else `None`. With `whole`,
+        the Jacobians on the residual's whole grid instead, the exact derivative of this
+        problem's residual (about `jacobian_stride` times the cost of a strided one)."""
         grid = self._jacobian_grid()
         if grid is None or self.jacobian_sparsity is None:
             return None
+        if whole:
+            grid = self.grid
         return dataclasses.replace(self, grid=grid, jacobian_grid=grid,
                                    on_jacobian_grid=True)
 
