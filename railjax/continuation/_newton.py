@@ -378,8 +378,9 @@ def refreshing_chord(fn, value_and_jac, z0: Array, jac0: Array, *, have_jac0,
     It fails (`converged = False`, `stopped = True`) at a non-finite residual, where a
     further Jacobian would exceed `max_jacobians`, where a Newton step is more than
     `max_growth` times longer than the previous Newton step (2-norm: a diverging
-    iteration), or where the residual at a Jacobian is not below `stall_ratio` times the
-    residual at the previous one (no progress between Jacobians).
+    iteration), or where from the third Jacobian on neither the Newton step nor the
+    residual fell below `stall_ratio` times the previous Newton step's (no progress; as
+    `newton`'s test, which this iteration reduces to where every chord step stalls).
 
     **Returns:** `(NewtonSolution, num_residuals)`: `num_steps` counts the Jacobians (the
     closing one included), `num_residuals` the residual-only evaluations.
@@ -458,7 +459,10 @@ def refreshing_chord(fn, value_and_jac, z0: Array, jac0: Array, *, have_jac0,
             grew = need & ~closing & (step > max_growth * c["newton_step"])
         stuck = jnp.asarray(False)
         if stall_ratio is not None:
-            stuck = need & ~closing & (f_max > stall_ratio * c["f_at_jac"])
+            # As `newton`'s `stall_ratio` test, over the Jacobians: from the third on,
+            # neither the Newton step nor the residual below `stall_ratio` times the last.
+            stuck = (need & ~closing & (n_jac >= 3) & (step > stall_ratio * c["newton_step"])
+                     & (f_max > stall_ratio * c["f_at_jac"]))
         j = jnp.where(need, 0, c["j"] + 1)
         refresh = ~converged & (bad | (~passed & (j >= max_steps)))
         failed = ~converged & (~f_ok | grew | stuck | (refresh & (n_jac >= max_jacobians)))
