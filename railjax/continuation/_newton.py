@@ -209,16 +209,18 @@ class Chord(eqx.Module):
       evaluates that Jacobian in every step: pass `refresh=False` there.
     - `coarse`: where the problem has a coarse level (`problem.coarse()`: a shooting
       residual on the Jacobians' strided grid, `CycleProblem.jacobian_stride`), correct on
-      it first and on the problem's own residual after (default `True`): the chord on the
-      coarse residual from the frozen Jacobian (its exact derivative at the previous
-      point); Newton's method on the coarse residual from there, which evaluates only the
-      new Jacobian where the chord converged and is the fallback where it stalled (the
-      coarse residual comes free with each Jacobian from the variational solve, and
-      Newton's method converges quadratically on it); then the chord on the fine residual
-      from the coarse solution with the new Jacobian, whose result is the point (the
-      grids' difference: one or two fine residuals). The step-length rule counts the
-      coarse iterations only (the coarse grid's error, which the fine ones correct, does
-      not shrink with the step). `refresh` does not apply to this path.
+      it first and on the problem's own residual after (default `True`): on the coarse
+      residual the chord from the frozen Jacobian (its exact derivative at the previous
+      point), with a fresh Jacobian at the iterate wherever it stalls instead of the
+      fallback to Newton's method (`refreshing_chord`; the coarse residual comes free with
+      each Jacobian from the variational solve), and the new point's Jacobian at its
+      result; then the chord on the fine residual from the coarse solution with that
+      Jacobian, whose result is the point (the grids' difference: one or two fine
+      residuals), with the fine residual's own Jacobian on its whole grid where that chord
+      stalls (`problem.coarse(whole=True)`). The step-length rule counts the coarse
+      iterations only (the coarse grid's error, which the fine ones correct, does not
+      shrink with the step); a step that needed fresh Jacobians counts as a fallback.
+      `refresh` does not apply to this path.
     """
 
     max_iterations: int = 10
