@@ -292,6 +292,17 @@ def test_the_coarse_chord_lands_on_the_fine_residual_of_exact_cycles():
                                   np.asarray(frozen.residual_and_jacobian(u, p)[1]))
     np.testing.assert_allclose(np.asarray(res_c), np.asarray(coarse.residual(u, p)),
                                rtol=0, atol=1e-15)
+    # The fine level's fallback: the Jacobians on the whole grid are the exact derivative
+    # of the fine residual (the derivative of the discrete flow map at frozen steps, which
+    # jacfwd through the same integration gives), and its residual the fine one.
+    whole = frozen.coarse(whole=True)
+    res_w, jac_w = whole.residual_and_jacobian(u, p)
+    z = jnp.concatenate([u, p[None]])
+    exact = jax.jacfwd(lambda zz: frozen.residual(zz[:-1], zz[-1]))(z)
+    np.testing.assert_allclose(np.asarray(jac_w), np.asarray(exact), rtol=0,
+                               atol=1e-9 * float(jnp.max(jnp.abs(exact))))
+    np.testing.assert_allclose(np.asarray(res_w), np.asarray(frozen.residual(u, p)),
+                               rtol=0, atol=1e-15)
     # A correction from a guess (the start of a branch) takes the Jacobians on the whole
     # grid: its iterates may leave the orbit the grid was made for.
     started = problem.freeze(u, p, True)
