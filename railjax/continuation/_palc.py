@@ -215,13 +215,12 @@ class PALC(eqx.Module):
                     weights=w, broyden=rule.broyden)
 
     @staticmethod
-    def _frozen_lu(jac_prev, wtau, first):
+    def _frozen(jac_prev, wtau, first):
         # The bordered Jacobian at the previous point, frozen for this step (the start has
-        # none: there the chord is skipped and Newton corrects from the predictor).
+        # none: the identity in its place, unused there).
         m = jac_prev.shape[0]
         a0 = jnp.concatenate([jac_prev, wtau[None, :]], axis=0)
-        a0 = jnp.where(first, jnp.eye(m + 1, dtype=a0.dtype), a0)
-        return jax.scipy.linalg.lu_factor(a0)
+        return jnp.where(first, jnp.eye(m + 1, dtype=a0.dtype), a0)
 
     def _one_level(self, problem, rule, z_pred, wtau, w, jac_prev, first):
         """Newton's method, or the chord and Newton's method from its result (`Chord`)."""
@@ -231,7 +230,8 @@ class PALC(eqx.Module):
         n_refresh = jnp.zeros((), jnp.int32)
         if isinstance(rule, Chord):
             chord_kw = self._chord_kw(rule, w)
-            ch = chord(system, z_pred, self._frozen_lu(jac_prev, wtau, first), skip=first,
+            lu0 = jax.scipy.linalg.lu_factor(self._frozen(jac_prev, wtau, first))
+            ch = chord(system, z_pred, lu0, skip=first,
                        **chord_kw)
             z_start, n_residual = ch.value, ch.num_steps
             if rule.refresh:
@@ -289,15 +289,12 @@ class PALC(eqx.Module):
         Both levels run in one loop over the level, so that the residual and the
         Jacobian are each compiled once.
         """
-        m = z_pred.shape[0] - 1
-        dtype = z_pred.dtype
         whole = problem.coarse(whole=True)
         if (whole is None or jax.tree_util.tree_structure(whole)
                 != jax.tree_util.tree_structure(coarse)):
             raise ValueError("problem.coarse(whole=True) must return a problem of the "
                              "structure of problem.coarse()")
-        a0 = jnp.concatenate([jac_prev, wtau[None, :]], axis=0)
-        a0 = jnp.where(first, jnp.eye(m + 1, dtype=dtype), a0)
+        a0 = self._frozen(jac_prev, wtau, first)
         i32 = jnp.int32
 
         def level(k, carry):
