@@ -67,8 +67,12 @@ def main():
     ap.add_argument("--chord", nargs="*", default=[], metavar="FIELD=VALUE",
                     help="experiment: fields of the cycle corrector's `Chord` rule, e.g. "
                          "target_rate=0.5 newton_after=2 (None for None)")
+    ap.add_argument("--threads", type=int, default=1,
+                    help="JAX's CPU threads (`rj.set_cpu_threads`; default 1, as the command "
+                         "line's default)")
     ap.add_argument("--tag", default="")
     args = ap.parse_args()
+    rj.set_cpu_threads(args.threads)
     store = args.kernel_store or tempfile.mkdtemp(prefix="rj-kernels-")
     os.environ.setdefault("RAILJAX_KERNEL_KEY", os.path.join(store, "key"))
     rj.use_kernel_store(store)  # as the command line does
@@ -137,7 +141,8 @@ def main():
     resid = np.array([s["residuals"] for s in steps])
     t_last = steps[-1]["t"] if steps else t_eq
     summary = {
-        "model": args.model, "n_states": model.n_states, "v_range": list(args.v_range),
+        "model": args.model, "n_states": model.n_states, "threads": args.threads,
+        "v_range": list(args.v_range),
         "jacobian_flow": args.jacobian_flow, "jacobian_loosen": args.jacobian_loosen,
         "rtol": args.rtol,
         "jacobian_sparsity": args.jacobian_sparsity,

@@ -10,6 +10,7 @@ from . import plotting as plotting
 from . import sweeps as sweeps
 from . import tuning as tuning
 from . import vehicles as vehicles
+from ._cpu import set_cpu_threads as set_cpu_threads
 from ._kernels import clear_kernel_store as clear_kernel_store
 from ._kernels import disable_kernel_store as disable_kernel_store
 from ._kernels import use_kernel_store as use_kernel_store

@@ -14,6 +14,9 @@ publicly:
 - equinox's module-level `EQX_ON_ERROR` setting (`equinox._errors`), switched to `"nan"`
   while a kernel is traced for export (see `railjax._kernels`).
 
+Outside the store, `backends_initialized()` reads `jax._src.xla_bridge.backends_are_initialized`
+(whether JAX has created its backends yet; `railjax.set_cpu_threads` needs to know).
+
 `unsupported()` says why the store cannot run on the installed versions (an untested
 version, or one of these attributes missing), or `None`; the store then falls back to plain
 `jit` with one warning. Nothing else in railjax imports a private module.
@@ -75,6 +78,14 @@ def _get(mod: str, attr: str):
         return getattr(importlib.import_module(mod), attr)
     except (ImportError, AttributeError) as e:
         raise Unsupported(f"{mod}.{attr} is missing ({e})") from e
+
+
+def backends_initialized() -> bool:
+    """Whether JAX has created its backends (True where that cannot be told)."""
+    try:
+        return bool(_get("jax._src.xla_bridge", "backends_are_initialized")())
+    except Unsupported:
+        return True
 
 
 def reset_compilation_cache() -> None:

@@ -599,6 +599,29 @@ def _avals(leaves):
 _KERNELS = []
 
 
+def _committed(tree):
+    """`tree` with its arrays committed to the default device.
+
+    `jax.jit` compiles a program once per placement of its arguments: an array that a
+    computation returned is committed to its device, one made by `jnp.asarray` from NumPy is
+    not, and the two make two compilations of the same program (the PALC step called with a
+    state rebuilt on the host, as special points are located, compiled the step a second
+    time: ~20 s on the coach). Outside a trace, every array argument of a kernel is therefore
+    placed on the one device first (no copy for an array already there)."""
+    leaves, treedef = jax.tree_util.tree_flatten(tree)
+    where = [i for i, x in enumerate(leaves)
+             if isinstance(x, (np.ndarray, np.generic))
+             or (isinstance(x, jax.Array) and not isinstance(x, jax.core.Tracer)
+                 and not getattr(x, "_committed", False))]
+    if not where:
+        return tree
+    device = jax.config.jax_default_device or jax.devices()[0]
+    moved = jax.device_put([leaves[i] for i in where], device)
+    for i, x in zip(where, moved):
+        leaves[i] = x
+    return jax.tree_util.tree_unflatten(treedef, leaves)
+
+
 class Kernel:
     """`eqx.filter_jit(fn)`, stored and reloaded through `jax.export` when a store is in use."""
 
@@ -655,6 +678,7 @@ class Kernel:
         return self._path(self._cached_key(*self._split(args, kwargs)))
 
     def __call__(self, *args, **kwargs):
+        args, kwargs = _committed((args, kwargs))
         if _STORE["dir"] is None:
             return self.jitted(*args, **kwargs)
         static, in_tree, leaves = self._split(args, kwargs)

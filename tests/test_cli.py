@@ -51,6 +51,11 @@ def test_bad_set_is_one_line(capsys, setting, needle):
     _one_line_error(capsys, 2, ["critical-speed", "bogie", "--set", setting], needle)
 
 
+def test_bad_thread_count_from_the_environment(capsys, monkeypatch):
+    monkeypatch.setenv("RAILJAX_THREADS", "two")
+    _one_line_error(capsys, 2, ["critical-speed", "rjx-w1"], "RAILJAX_THREADS")
+
+
 def test_user_mistakes_exit_2(capsys, tmp_path):
     _one_line_error(capsys, 2, ["critical-speed", "no-such-model"], "unknown model",
                     "bogie")
@@ -59,6 +64,8 @@ def test_user_mistakes_exit_2(capsys, tmp_path):
     _one_line_error(capsys, 2, ["critical-speed", "--v-range", "80", "20"], "--v-range")
     _one_line_error(capsys, 2, ["critical-speed", "--v-range", "20"], "--v-range")
     _one_line_error(capsys, 2, ["critical-speed", "rjx-w1", "--state", "nope"], "y_ws")
+    _one_line_error(capsys, 2, ["critical-speed", "rjx-w1", "--threads", "0"],
+                    "threads must be a positive integer")
     _one_line_error(capsys, 2, ["conicity", str(tmp_path / "w.txt"), "uic60"], "no such")
     _one_line_error(capsys, 2, ["diagram", "--from", str(tmp_path / "r.npz")], "no such file")
     _one_line_error(capsys, 2, ["sweep", "--param", "k=1:2"], "KEY=LO:HI:N")

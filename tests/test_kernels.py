@@ -175,3 +175,92 @@ def test_second_process_loads_the_kernels(tmp_path):
     assert files_after == files
     assert warned == []
     assert second == first
+
+
+# -- one compilation per program, whatever placed its arguments --------------------------------
+
+
+@pytest.mark.parametrize("store", [False, pytest.param(True, marks=needs_store)])
+def test_a_state_rebuilt_on_the_host_does_not_recompile(tmp_path, store):
+    # A kernel's own outputs are committed to their device, arrays made by `jnp.asarray` from
+    # NumPy are not, and `jax.jit` compiles once per placement: the PALC step called with a
+    # state rebuilt on the host (locating a special point) compiled the step a second time.
+    import logging
+
+    import jax
+
+    @_kernels.kernel(name="placement_probe")
+    def placement_probe(a, b):
+        return 2.0 * a + b, b - 1.0
+
+    compiled = []
+
+    class Log(logging.Handler):
+        def emit(self, record):
+            msg = record.getMessage()
+            if msg.startswith("Finished XLA compilation of"):
+                compiled.append(msg.split()[4])
+
+    handler = Log()
+    logger = logging.getLogger("jax")
+    logger.addHandler(handler)
+    try:
+        if store:
+            rj.use_kernel_store(tmp_path)
+        with jax.log_compiles():
+            x, y = placement_probe(jnp.ones(3), jnp.zeros(3))
+            x, y = placement_probe(x, y)  # the kernel's own outputs
+            x, y = placement_probe(jnp.asarray(np.full(3, 0.5)), y)  # rebuilt on the host
+            x, y = placement_probe(np.full(3, 0.25), np.zeros(3))  # NumPy arrays
+    finally:
+        logger.removeHandler(handler)
+        if store:
+            rj.disable_kernel_store()
+        _kernels._KERNELS.remove(placement_probe)
+    np.testing.assert_allclose(np.asarray(x), 0.5)
+    np.testing.assert_allclose(np.asarray(y), -1.0)
+    # The store runs the exported program as `jit(call)`, the plain path as the function.
+    program = "jit(call)" if store else "jit(placement_probe)"
+    assert compiled.count(program) == 1, compiled
+
+
+# -- JAX's CPU threads (`rj.set_cpu_threads`) ------------------------------------------------------
+
+_THREADS_CHILD = textwrap.dedent("""
+    import os, sys
+    import railjax as rj
+    from railjax import _compat
+    created_by_import = _compat.backends_initialized()
+    before = {int(t) for t in os.listdir("/proc/self/task")}
+    done = rj.set_cpu_threads(1)
+    import jax
+    jax.config.update("jax_enable_x64", True)
+    import jax.numpy as jnp
+    total = float(jax.jit(lambda x: jnp.sum(x * x))(jnp.arange(1000.0)))
+    new = {int(t) for t in os.listdir("/proc/self/task")} - before
+    narrow = sum(len(os.sched_getaffinity(t)) == 1 for t in new)
+    print(created_by_import, done, rj.set_cpu_threads(1), len(os.sched_getaffinity(0)),
+          len(new), narrow, total)
+""")
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setaffinity") or len(os.sched_getaffinity(0)) < 2,
+                    reason="needs Linux and at least two CPUs")
+def test_set_cpu_threads_confines_only_jax_threads():
+    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
+    proc = subprocess.run([sys.executable, "-c", _THREADS_CHILD], env=env,
+                          capture_output=True, text=True, check=True)
+    imported, done, again, main_cpus, new, narrow, total = proc.stdout.split()
+    # Importing railjax creates no backend (else the call could not take effect); the call
+    # creates them, a second one cannot change anything; the calling thread gets all its
+    # CPUs back, while the threads JAX started run on one.
+    assert (imported, done, again) == ("False", "True", "False")
+    assert int(main_cpus) == len(os.sched_getaffinity(0))
+    assert int(new) >= 1 and int(narrow) == int(new)
+    assert float(total) == sum(float(k) ** 2 for k in range(1000))
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, True, "2"])
+def test_set_cpu_threads_rejects_bad_counts(bad):
+    with pytest.raises(ValueError, match="threads must be a positive integer"):
+        rj.set_cpu_threads(bad)

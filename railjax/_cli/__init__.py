@@ -54,6 +54,29 @@ def _add_store_arguments(parser, store_default, flag_default) -> None:
                              "(default $RAILJAX_KERNEL_STORE, else ~/.cache/railjax/kernels)")
     parser.add_argument("--no-kernel-store", action="store_true", default=flag_default,
                         help="compile everything afresh and store nothing")
+    parser.add_argument("--threads", type=int, default=store_default, metavar="N",
+                        help="CPU threads of JAX's computations (default $RAILJAX_THREADS, "
+                             "else 1: railjax's small operations run fastest on one; "
+                             "compilation takes longer on fewer)")
+
+
+def _set_threads(threads) -> None:
+    """JAX's CPU threads from `--threads`, else `$RAILJAX_THREADS`, else 1 (before the
+    first computation; a no-op in a process that has computed already, e.g. a test)."""
+    import os
+
+    from .._cpu import set_cpu_threads
+
+    if threads is None:
+        env = os.environ.get("RAILJAX_THREADS", "").strip()
+        try:
+            threads = int(env) if env else 1
+        except ValueError:
+            raise UserError(f"RAILJAX_THREADS must be a positive integer, got {env!r}") from None
+    try:
+        set_cpu_threads(threads)
+    except ValueError as e:
+        raise UserError(f"--threads: {e}") from None
 
 
 def main(argv=None) -> int:
@@ -70,6 +93,7 @@ def main(argv=None) -> int:
         if args.command is None:
             parser.print_help()
             return EXIT_USAGE
+        _set_threads(args.threads)
         if not args.no_kernel_store:
             from .._kernels import use_kernel_store
 

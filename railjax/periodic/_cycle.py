@@ -114,7 +114,7 @@ def find_cycle(
     y0: Array,
     params: Params,
     *,
-    section: PoincareSection = PoincareSection(),
+    section: PoincareSection | None = None,
     period_guess=None,
     flow: Flow | None = None,
     rtol: float = 1e-9,
@@ -150,7 +150,7 @@ def find_cycle(
     - `f`: autonomous vector field `f(t, y, params)`.
     - `y0`: initial state (guess on the section, or start of the simulation), shape `(n,)`.
     - `params`: PyTree of float64 arrays passed to `f`.
-    - `section`: the `PoincareSection`; default `y[0] = 0` crossed upwards.
+    - `section`: the `PoincareSection`; default (`None`) `y[0] = 0` crossed upwards.
     - `period_guess`: initial guess for `T`.
     - `flow`: the `Flow` to integrate with (default `Flow()`: Kvaerno5, rtol 1e-8).
     - `rtol`, `atol`: Newton tolerances (on the step in `u` and on the residual). Keep them
@@ -189,6 +189,7 @@ def find_cycle(
     """
     check_float64("find_cycle")
     flow = Flow() if flow is None else flow
+    section = PoincareSection() if section is None else section
     y0 = as_param(y0)
     if y0.ndim != 1:
         raise ValueError(f"find_cycle: `y0` must be a 1-d state, got shape {y0.shape}.")

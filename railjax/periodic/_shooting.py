@@ -163,7 +163,7 @@ class CycleProblem(AbstractContinuationProblem):
     vector_field: VectorField = eqx.field(static=True)
     params: Params
     where: Lens = eqx.field(static=True)
-    section: PoincareSection = PoincareSection()
+    section: PoincareSection = eqx.field(default_factory=PoincareSection)
     flow: Flow = eqx.field(default_factory=Flow)
     amplitude_points: int = eqx.field(default=64, static=True)
     jacobian_flow: Flow | None = None
