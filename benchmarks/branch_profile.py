@@ -67,12 +67,13 @@ def main():
     ap.add_argument("--chord", nargs="*", default=[], metavar="FIELD=VALUE",
                     help="experiment: fields of the cycle corrector's `Chord` rule, e.g. "
                          "target_rate=0.5 newton_after=2 (None for None)")
-    ap.add_argument("--threads", type=int, default=1,
-                    help="JAX's CPU threads (`rj.set_cpu_threads`; default 1, as the command "
-                         "line's default)")
+    ap.add_argument("--threads", type=int, default=None,
+                    help="JAX's CPU threads (`rj.set_cpu_threads`; default JAX's, as the "
+                         "command line's default)")
     ap.add_argument("--tag", default="")
     args = ap.parse_args()
-    rj.set_cpu_threads(args.threads)
+    if args.threads is not None:
+        rj.set_cpu_threads(args.threads)
     store = args.kernel_store or tempfile.mkdtemp(prefix="rj-kernels-")
     os.environ.setdefault("RAILJAX_KERNEL_KEY", os.path.join(store, "key"))
     rj.use_kernel_store(store)  # as the command line does

@@ -2,14 +2,14 @@
 
 railjax's programs are long loops of small operations (a vector field of a few hundred
 states, its coloured Jacobian, an `(n, n + 1)` sensitivity matrix). XLA's CPU backend
-spreads the operations of such a loop over a thread pool as large as the machine, and
-handing each small operation between threads costs more than it saves: on this project's
-2-core machine one thread runs a coach-3d shooting Jacobian, a residual and a whole branch
-step in 0.55-0.75x the time of two (`benchmarks/README.md`, "v22"), and with the same
-time at every repetition (with two threads the same program's time varies by up to 2x from
-run to run). Compilation runs on the same pool and takes about 1.3x as long with one
-thread, so a run dominated by its steps (a large model, or any model once the kernel store
-is warm) gains, and a short one of a small model loses a little.
+spreads the operations of such a loop over a thread pool as large as the machine, and on
+mid-size models handing each small operation between threads costs more than it saves: on
+this project's 2-core machine one thread runs the steps of a whole critical-speed run of
+the 66-state coach and the 114-state coach-3d in about 0.65x the time of two, and with
+the same time at every repetition (with two threads the same program's time varies by up
+to 2x from run to run). Compilation runs on the same pool and takes 1.3x (coach-3d) to
+2.2x (228-state train-2) as long with one thread, and train-2's steps gain nothing
+(`benchmarks/README.md`, "v22"): the default stays JAX's, one thread per CPU.
 
 The pool is sized once, when JAX creates its backends (at the first computation of the
 process), from the CPUs the process may run on: `set_cpu_threads(n)` creates them while

@@ -264,6 +264,10 @@ def test_the_coarse_chord_lands_on_the_fine_residual_of_exact_cycles():
     np.testing.assert_allclose((r2 - 1.0) ** 2, 1.0 + mu, rtol=0, atol=1e-9)
     np.testing.assert_allclose(np.asarray(cb.period[:k]), 2 * np.pi / (1 + 0.1 * r2),
                                rtol=0, atol=1e-9)
+    # The amplitudes, integrated on each point's frozen grid: the planar orbit is a circle,
+    # max |x| = r.
+    np.testing.assert_allclose(np.asarray(cb.amplitude[:k, 0]), np.sqrt(r2), rtol=0,
+                               atol=1e-9)
 
     # The coarse problem is the residual on the Jacobians' grid.
     sp = cb.jacobian_sparsity
@@ -303,6 +307,17 @@ def test_the_coarse_chord_lands_on_the_fine_residual_of_exact_cycles():
                                atol=1e-9 * float(jnp.max(jnp.abs(exact))))
     np.testing.assert_allclose(np.asarray(res_w), np.asarray(frozen.residual(u, p)),
                                rtol=0, atol=1e-15)
+    # The amplitude on the frozen grid is the adaptive integration's (the same steps but for
+    # the rejected ones).
+    from railjax.periodic._shooting import orbit_amplitude
+
+    amp_grid = orbit_amplitude(flow, forced_field, cycle.y0, cycle.period, params,
+                               grid=frozen.grid)
+    amp = orbit_amplitude(flow, forced_field, cycle.y0, cycle.period, params)
+    np.testing.assert_allclose(np.asarray(amp_grid), np.asarray(amp), rtol=1e-9, atol=1e-12)
+    assert np.all(np.isnan(np.asarray(orbit_amplitude(
+        flow, forced_field, cycle.y0, cycle.period, params,
+        grid=jnp.full_like(frozen.grid, jnp.nan)))))
     # A correction from a guess (the start of a branch) takes the Jacobians on the whole
     # grid: its iterates may leave the orbit the grid was made for.
     started = problem.freeze(u, p, True)

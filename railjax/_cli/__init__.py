@@ -56,21 +56,25 @@ def _add_store_arguments(parser, store_default, flag_default) -> None:
                         help="compile everything afresh and store nothing")
     parser.add_argument("--threads", type=int, default=store_default, metavar="N",
                         help="CPU threads of JAX's computations (default $RAILJAX_THREADS, "
-                             "else 1: railjax's small operations run fastest on one; "
-                             "compilation takes longer on fewer)")
+                             "else JAX's: one per CPU). 1 runs the steps of mid-size models "
+                             "(coach, coach-3d) in about 0.65x the time on a 2-core machine; "
+                             "compilation and large models (train-2) take longer on fewer")
 
 
 def _set_threads(threads) -> None:
-    """JAX's CPU threads from `--threads`, else `$RAILJAX_THREADS`, else 1 (before the
-    first computation; a no-op in a process that has computed already, e.g. a test)."""
+    """JAX's CPU threads from `--threads`, else `$RAILJAX_THREADS`, else JAX's own choice
+    (before the first computation; a no-op in a process that has computed already, e.g. a
+    test)."""
     import os
 
     from .._cpu import set_cpu_threads
 
     if threads is None:
         env = os.environ.get("RAILJAX_THREADS", "").strip()
+        if not env:
+            return
         try:
-            threads = int(env) if env else 1
+            threads = int(env)
         except ValueError:
             raise UserError(f"RAILJAX_THREADS must be a positive integer, got {env!r}") from None
     try:

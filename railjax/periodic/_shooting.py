@@ -11,7 +11,7 @@ from .._custom_types import Array, Float, Lens, Params, VectorField
 from ..continuation._newton import Chord
 from ..continuation._problem import AbstractContinuationProblem, set_param
 from ..stability._floquet import floquet_multipliers
-from ._flow import Flow
+from ._flow import Flow, GridSteps
 from ._section import PoincareSection
 from ._sensitivity import JacobianSparsity, variational_flow
 
@@ -56,7 +56,7 @@ AMPLITUDE_MAX_STEPS = 8192
 
 def orbit_amplitude(
     flow: Flow, f: VectorField, s: Array, period, params: Params, num: int = 64,
-    max_steps: int | None = None,
+    max_steps: int | None = None, grid: Float[Array, " L"] | None = None,
 ) -> Float[Array, " n"]:
     """`max_t |y_i(t)|` over one period of the orbit through `s`, for every component `i`.
 
@@ -64,7 +64,9 @@ def orbit_amplitude(
     each component's largest sample the extremum is refined by Newton's method on
     `dy_i/dt = f_i(y(t)) = 0` along the dense interpolant (`d/dt f_i = grad f_i . f`).
     `max_steps` (default: the flow's) is the step budget of that integration; its output
-    buffers are sized by it.
+    buffers are sized by it. With `grid` (fractions of the period, `Flow.step_grid`) the
+    integration takes those steps instead of its own adaptive ones: no rejected steps and
+    no error control (on coach-3d's flange orbits 0.6x the time of the adaptive solve).
 
     **Returns:**
 
@@ -76,8 +78,18 @@ def orbit_amplitude(
     # Samples from the dense interpolant (which is what `SaveAt(ts=...)` would store too):
     # `SaveAt(ts=...)` adds diffrax's runtime checks on `ts`, host callbacks that keep the
     # program out of JAX's persistent cache and out of `jax.export`.
-    sol = flow.solve(f, s, params, 0.0, period, saveat=dfx.SaveAt(dense=True))
-    ok = sol.result == dfx.RESULTS.successful
+    if grid is None:
+        sol = flow.solve(f, s, params, 0.0, period, saveat=dfx.SaveAt(dense=True))
+        ok = sol.result == dfx.RESULTS.successful
+    else:
+        period = jnp.asarray(period, dtype=s.dtype)
+        sol = dfx.diffeqsolve(
+            dfx.ODETerm(f), flow._stage_tolerances(), jnp.zeros((), s.dtype), period, None, s,
+            args=params, saveat=dfx.SaveAt(dense=True),
+            stepsize_controller=GridSteps(period * grid), max_steps=flow.max_steps,
+            throw=False,
+        )
+        ok = (sol.result == dfx.RESULTS.successful) & jnp.all(jnp.isfinite(grid))
     ys = jax.vmap(sol.evaluate)(ts)
 
     def refine(i):
@@ -283,8 +295,9 @@ class CycleProblem(AbstractContinuationProblem):
     def observe(self, u, p, jac_u):
         s, period = u[:-1], u[-1]
         mu = floquet_multipliers(monodromy_from_jacobian(jac_u))
+        # On a frozen grid the point was corrected on those steps: the amplitude takes them.
         amp = orbit_amplitude(
             self.flow, self.vector_field, s, period, self.params_at(p), self.amplitude_points,
-            max_steps=min(self.flow.max_steps, AMPLITUDE_MAX_STEPS),
+            max_steps=min(self.flow.max_steps, AMPLITUDE_MAX_STEPS), grid=self.grid,
         )
         return {"multipliers": mu, "period": period, "amplitude": amp}
