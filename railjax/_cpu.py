@@ -5,7 +5,7 @@ states, its coloured Jacobian, an `(n, n + 1)` sensitivity matrix). XLA's CPU ba
 spreads the operations of such a loop over a thread pool as large as the machine, and on
 mid-size models handing each small operation between threads costs more than it saves: on
 this project's 2-core machine one thread runs the steps of a whole critical-speed run of
-the 66-state coach and the 114-state coach-3d in about 0.65x the time of two, and with
+the 66-state coach and the 114-state coach-3d in 0.6-0.75x the time of two, and with
 the same time at every repetition (with two threads the same program's time varies by up
 to 2x from run to run). Compilation runs on the same pool and takes 1.3x (coach-3d) to
 2.2x (228-state train-2) as long with one thread, and train-2's steps gain nothing

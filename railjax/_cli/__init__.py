@@ -57,7 +57,7 @@ def _add_store_arguments(parser, store_default, flag_default) -> None:
     parser.add_argument("--threads", type=int, default=store_default, metavar="N",
                         help="CPU threads of JAX's computations (default $RAILJAX_THREADS, "
                              "else JAX's: one per CPU). 1 runs the steps of mid-size models "
-                             "(coach, coach-3d) in about 0.65x the time on a 2-core machine; "
+                             "(coach, coach-3d) in 0.6-0.75x the time on a 2-core machine; "
                              "compilation and large models (train-2) take longer on fewer")
 
 
