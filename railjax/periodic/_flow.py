@@ -215,16 +215,21 @@ class Flow(eqx.Module):
         Differentiable in `y0`, `params` and `t1` (the steps scale with `t1`); all-NaN if
         the grid is NaN or the integration failed.
         """
+        sol, ok = self.solve_on_grid(f, y0, params, t1, grid)
+        return jnp.where(ok, sol.ys[-1], jnp.nan)
+
+    def solve_on_grid(self, f: VectorField, y0: Array, params: Params, t1,
+                      grid: Float[Array, " L"], saveat: dfx.SaveAt = dfx.SaveAt(t1=True)):
+        """`(solution, ok)`: the raw `diffrax.Solution` from 0 to `t1` with the steps
+        `t1 * grid`, and whether it succeeded on a finite grid (never throws)."""
         t1 = jnp.asarray(t1, dtype=y0.dtype)
-        controller = GridSteps(t1 * grid)
         sol = dfx.diffeqsolve(
             dfx.ODETerm(f), self._stage_tolerances(), jnp.zeros((), y0.dtype), t1, None, y0,
-            args=params,
-            saveat=dfx.SaveAt(t1=True), stepsize_controller=controller, adjoint=self.adjoint,
-            max_steps=self.max_steps, throw=False,
+            args=params, saveat=saveat, stepsize_controller=GridSteps(t1 * grid),
+            adjoint=self.adjoint, max_steps=self.max_steps, throw=False,
         )
         ok = (sol.result == dfx.RESULTS.successful) & jnp.all(jnp.isfinite(grid))
-        return jnp.where(ok, sol.ys[-1], jnp.nan)
+        return sol, ok
 
     def _stage_tolerances(self) -> dfx.AbstractSolver:
         # An implicit solver's stage iteration takes its tolerances from an adaptive

@@ -11,7 +11,7 @@ from .._custom_types import Array, Float, Lens, Params, VectorField
 from ..continuation._newton import Chord
 from ..continuation._problem import AbstractContinuationProblem, set_param
 from ..stability._floquet import floquet_multipliers
-from ._flow import Flow, GridSteps
+from ._flow import Flow
 from ._section import PoincareSection
 from ._sensitivity import JacobianSparsity, variational_flow
 
@@ -66,7 +66,7 @@ def orbit_amplitude(
     `max_steps` (default: the flow's) is the step budget of that integration; its output
     buffers are sized by it. With `grid` (fractions of the period, `Flow.step_grid`) the
     integration takes those steps instead of its own adaptive ones: no rejected steps and
-    no error control (on coach-3d's flange orbits 0.6x the time of the adaptive solve).
+    no error control.
 
     **Returns:**
 
@@ -82,14 +82,7 @@ def orbit_amplitude(
         sol = flow.solve(f, s, params, 0.0, period, saveat=dfx.SaveAt(dense=True))
         ok = sol.result == dfx.RESULTS.successful
     else:
-        period = jnp.asarray(period, dtype=s.dtype)
-        sol = dfx.diffeqsolve(
-            dfx.ODETerm(f), flow._stage_tolerances(), jnp.zeros((), s.dtype), period, None, s,
-            args=params, saveat=dfx.SaveAt(dense=True),
-            stepsize_controller=GridSteps(period * grid), max_steps=flow.max_steps,
-            throw=False,
-        )
-        ok = (sol.result == dfx.RESULTS.successful) & jnp.all(jnp.isfinite(grid))
+        sol, ok = flow.solve_on_grid(f, s, params, period, grid, saveat=dfx.SaveAt(dense=True))
     ys = jax.vmap(sol.evaluate)(ts)
 
     def refine(i):
