@@ -48,6 +48,21 @@ def test_colouring_of_simple_patterns():
         assert 2 * sp.max_row_nonzeros <= 40  # the sparse path, not the dense fallback
         np.testing.assert_allclose(sp.matmul(jnp.asarray(jac @ sp.seeds().T), jnp.asarray(phi)),
                                    jac @ phi, rtol=0, atol=1e-13)
+    # Rows of very different counts (an arrow: 1, 0 and 15 nonzeros) are grouped by their
+    # counts, each group padded to its widest row: the same product, with at most half a
+    # row's entries of padding (one width for all rows would pad to 15 a row).
+    arrow = np.eye(40, dtype=bool)
+    arrow[5] = False
+    arrow[[0, 17, 33], :15] = True
+    sp = JacobianSparsity(arrow)
+    groups, back = sp._slots()
+    slots = sum(cols.size for _, cols, _, _ in groups)
+    assert slots <= 1.5 * arrow.sum() + 40 and slots < 40 * 15 / 3
+    assert sorted(np.concatenate([rows for rows, _, _, _ in groups])) == list(range(40))
+    jac = np.where(arrow, rng.standard_normal(arrow.shape), 0.0)
+    phi = rng.standard_normal((40, 41))
+    np.testing.assert_allclose(sp.matmul(jnp.asarray(jac @ sp.seeds().T), jnp.asarray(phi)),
+                               jac @ phi, rtol=0, atol=1e-13)
     # A row denser than half the columns takes the dense product: the same numbers.
     dense_row = np.eye(6, dtype=bool)
     dense_row[2] = True

@@ -96,19 +96,35 @@ class JacobianSparsity:
         return int(self.pattern.sum(axis=1).max())
 
     def _slots(self):
-        """Per row, its nonzero columns and their colours, padded to `max_row_nonzeros`
-        (`(n, r)` each, and a 0/1 mask): the row-compressed (ELL) layout of the pattern,
-        built once (the pattern is immutable)."""
+        """The rows grouped by their nonzero count, each group padded to its widest row:
+        a list of `(rows, cols, colors, mask)` (`(g,)`, `(g, w)`, `(g, w)`, `(g, w)`) and
+        the permutation that puts the groups' rows back in order. A group holds the rows
+        with `c` to `1.5 c` nonzeros, so padding adds at most half a row's entries (coach-3d:
+        907 slots for 815 entries, where one width for all rows, 22, took 2508). Built
+        once (the pattern is immutable)."""
         if self._ell is not None:
             return self._ell
-        r = self.max_row_nonzeros
-        cols = np.zeros((self.n, r), dtype=np.int32)
-        mask = np.zeros((self.n, r))
-        for i in range(self.n):
-            js = np.nonzero(self.pattern[i])[0]
-            cols[i, : js.size] = js
-            mask[i, : js.size] = 1.0
-        self._ell = (cols, self.colors[cols].astype(np.int32), mask)
+        counts = self.pattern.sum(axis=1).astype(np.int64)
+        order = np.argsort(counts, kind="stable")
+        groups, start = [], 0
+        while start < self.n:
+            stop = start
+            limit = max(1.5 * counts[order[start]], counts[order[start]] + 1)
+            while stop < self.n and counts[order[stop]] <= limit:
+                stop += 1
+            rows = np.sort(order[start:stop])
+            width = int(counts[rows].max())
+            cols = np.zeros((rows.size, max(width, 1)), dtype=np.int32)
+            mask = np.zeros((rows.size, max(width, 1)))
+            for a, i in enumerate(rows):
+                js = np.nonzero(self.pattern[i])[0]
+                cols[a, : js.size] = js
+                mask[a, : js.size] = 1.0
+            groups.append((rows, cols, self.colors[cols].astype(np.int32), mask))
+            start = stop
+        back = np.empty(self.n, dtype=np.int64)
+        back[np.concatenate([g[0] for g in groups])] = np.arange(self.n)
+        self._ell = (groups, back)
         return self._ell
 
     def matmul(self, compressed: Array, phi: Array) -> Array:
@@ -116,22 +132,24 @@ class JacobianSparsity:
 
         Row `i` of `J` has its entries at the columns of row `i` of the pattern, each read
         from `compressed` at its column's colour; the product gathers the rows of `phi` at
-        those columns, `nonzeros x phi.shape[1]` multiply-adds instead of `n^2 phi.shape[1]`
-        (114-state coach-3d: 815 of 12996 entries, at most 22 a row). Patterns with a row
-        denser than half the columns take the dense product.
+        those columns, about `nonzeros x phi.shape[1]` multiply-adds instead of
+        `n^2 phi.shape[1]` (114-state coach-3d: 815 of 12996 entries). The rows are taken
+        in groups of similar counts (`_slots`). Patterns with a row denser than half the
+        columns take the dense product.
         """
-        r = self.max_row_nonzeros
-        if r == 0:
+        if self.max_row_nonzeros == 0:
             return jnp.zeros_like(phi)
-        if 2 * r > self.n:
+        if 2 * self.max_row_nonzeros > self.n:
             return self.decompress(compressed) @ phi
-        cols, colors, mask = self._slots()
-        rows = np.arange(self.n)[:, None]
-        values = compressed[rows, colors] * jnp.asarray(mask, dtype=compressed.dtype)
-        out = values[:, 0, None] * phi[cols[:, 0]]
-        for k in range(1, r):
-            out = out + values[:, k, None] * phi[cols[:, k]]
-        return out
+        groups, back = self._slots()
+        parts = []
+        for rows, cols, colors, mask in groups:
+            values = compressed[rows[:, None], colors] * jnp.asarray(mask, compressed.dtype)
+            out = values[:, 0, None] * phi[cols[:, 0]]
+            for k in range(1, cols.shape[1]):
+                out = out + values[:, k, None] * phi[cols[:, k]]
+            parts.append(out)
+        return jnp.concatenate(parts)[back]
 
     def decompress(self, compressed: Array) -> Array:
         """The dense `(n, n)` Jacobian from `compressed = J @ seeds().T` `(n, num_colors)`."""
