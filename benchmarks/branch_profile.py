@@ -39,8 +39,8 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--model", default="coach")
     ap.add_argument("--v-range", nargs=2, type=float, default=(20.0, 160.0))
-    ap.add_argument("--max-steps", type=int, default=250,
-                    help="critical_speeds' max_steps_cycles (its default: 250)")
+    ap.add_argument("--max-steps", type=int, default=400,
+                    help="critical_speeds' max_steps_cycles (its default: 400)")
     ap.add_argument("--kernel-store", default=None,
                     help="a kernel-store folder (default: a fresh temporary one)")
     ap.add_argument("--jacobian-flow", choices=["auto", "same"], default="auto",

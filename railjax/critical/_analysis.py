@@ -7,6 +7,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from .._kernels import kernel
 from .._misc import check_float64
 from .._results import RESULTS, is_normal_stop, raise_if
 from ..continuation._branch import EquilibriumBranch, SpecialPoint, state_index
@@ -23,6 +24,11 @@ from ..periodic._shooting import CycleProblem, orbit_amplitude
 from ._direct import _unpack
 from ._guesses import FoldGuess, HopfGuess
 from ._model import ODEModel
+
+# The amplitude of the cycle at `v_nlin`: one compiled program (kept in the kernel store),
+# where the eager call compiled its integration, sampling and refinement piece by piece
+# after the branch (about 30 programs, 7 s on the coach in a fresh process).
+_fold_amplitude = kernel(orbit_amplitude, name="fold_amplitude")
 
 
 class CriticalSpeeds(eqx.Module):
@@ -111,7 +117,7 @@ def critical_speeds(
     state=None,
     amplitude: float | None = None,
     max_steps_equilibria: int = 200,
-    max_steps_cycles: int = 250,
+    max_steps_cycles: int = 400,
     cycle_ds_max="auto",
     fold_locator="auto",
     jacobian_flow="auto",
@@ -141,9 +147,11 @@ def critical_speeds(
     - `state`: the state (name or index) whose amplitude is reported (default: the first
       lateral displacement, `y_ws1`).
     - `amplitude`: amplitude of the first cycle off the Hopf point (see `continue_cycles`).
-    - `max_steps_equilibria`, `max_steps_cycles`: step budgets (250 cycle steps: the
-      coach's whole hunting branch over 20-160 m/s takes 147, about 45 of them in a
-      narrow wiggle of folds and torus points near flange contact at 153-158 m/s).
+    - `max_steps_equilibria`, `max_steps_cycles`: step budgets. The whole hunting branch
+      over 20-160 m/s takes 96 cycle steps on the coach, 163 on coach-3d and 269 on
+      train-2 (about 65 of them through the close folds within 1 m/s of its Hopf point;
+      the former budget of 250 ended it at 146 m/s); a run that ends at the budget says so
+      in `cycles.result` (`RESULTS.max_steps_reached`).
     - `cycle_ds_max`: the largest step of the cycle continuation (`continue_cycles`'
       `ds_max`, in its weighted arclength): "auto" takes 10 above 20 states, else 1. The
       coach (66 states) takes the same 116 steps to 160 m/s with 3 or 10 (182 s against
@@ -254,8 +262,9 @@ def critical_speeds(
     if fold is not None and fold.p < h.p:
         v_nlin = fold.p
         problem = CycleProblem(f, params, where, cb.section, cb.flow)
-        amp = orbit_amplitude(cb.flow, f, jnp.asarray(fold.y0), jnp.asarray(fold.period),
-                              problem.params_at(fold.p))
+        amp = _fold_amplitude(cb.flow, f, jnp.asarray(fold.y0),
+                              jnp.asarray(np.float64(fold.period)),
+                              problem.params_at(jnp.asarray(np.float64(fold.p))))
         fold_amp, fold_period = float(amp[i_state]), fold.period
         fold_guess = FoldGuess.from_point(fold, cb.section, cb.flow, params)
     elif hopf_type == "supercritical":
