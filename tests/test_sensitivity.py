@@ -48,6 +48,17 @@ def test_colouring_of_simple_patterns():
         assert 2 * sp.max_row_nonzeros <= 40  # the sparse path, not the dense fallback
         np.testing.assert_allclose(sp.matmul(jnp.asarray(jac @ sp.seeds().T), jnp.asarray(phi)),
                                    jac @ phi, rtol=0, atol=1e-13)
+    # A bipartite column graph (each row couples one column of a set A to one of a set B)
+    # takes exactly two colours: DSATUR is exact on bipartite graphs (Brelaz, 1979), where
+    # the largest-first order alone needs three or more on about half of these patterns.
+    for _ in range(20):
+        edges = [(i, 12 + j) for i in range(12) for j in range(12) if rng.random() < 0.2]
+        m = max(24, len(edges))
+        pat = np.zeros((m, m), dtype=bool)
+        for row, (i, j) in enumerate(edges):
+            pat[row, [i, j]] = True
+        sp = JacobianSparsity(pat)
+        assert _valid(sp) and sp.num_colors == 2
     # Rows of very different counts (an arrow: 1, 0 and 15 nonzeros) are grouped by their
     # counts, each group padded to its widest row: the same product, with at most half a
     # row's entries of padding (one width for all rows would pad to 15 a row).

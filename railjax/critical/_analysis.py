@@ -176,7 +176,7 @@ def critical_speeds(
       against 2e-6 with `flow`).
     - `jacobian_sparsity`: how those Jacobians are computed (see `continue_cycles`):
       "auto" uses the variational equations with the model's coloured field Jacobian
-      above 20 states (the coach: 22 linearisations per stage instead of 68), `None`
+      above 20 states (the coach: 20 linearisations per stage instead of 68), `None`
       `jax.jacfwd` through the solve.
     - `frozen_grid`: freeze the flow's steps within each corrector solve of the hunting
       branch (see `continue_cycles`): "auto" above 20 states, `True` or `False`.

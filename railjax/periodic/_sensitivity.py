@@ -6,9 +6,9 @@ shooting Jacobian. Vehicle models are sparse (a wheelset's forces depend on its 
 coordinates and its bogie frame's; 384 of the coach's 66 x 66 entries are nonzero), so the
 field's Jacobian `J = df/dy` can be had from far fewer linearisations: with the columns
 coloured so that no two columns of one colour share a row (Curtis, Powell and Reid, 1974),
-`J S` for the 0/1 seed matrix `S` of the colours gives every entry of `J` (21 colours for
-the coach, 26 for the 114-state coach-3d). The sensitivity `Phi = dy(t)/d(y0, p)` then
-follows the variational equations of Schupp (DLR), eq. (5),
+`J S` for the 0/1 seed matrix `S` of the colours gives every entry of `J` (19 colours for
+the coach, 23 for the 114-state coach-3d, 32 for the 228-state train-2). The sensitivity
+`Phi = dy(t)/d(y0, p)` then follows the variational equations of Schupp (DLR), eq. (5),
 
     y' = f(y, p),    Phi' = J(y, p) Phi + [0 | df/dp],
 
@@ -43,7 +43,7 @@ class JacobianSparsity:
       entry missing from it is silently folded into another column's (see
       `detect_sparsity`, which checks a detected pattern on states it was not built from).
 
-    **Attributes:** `n`, `colors` (the colour of each column, a greedy largest-first
+    **Attributes:** `n`, `colors` (the colour of each column, a greedy (DSATUR or largest-first)
     colouring of the column intersection graph), `num_colors`.
 
     !!! example
@@ -160,17 +160,33 @@ class JacobianSparsity:
 
 
 def _greedy_colors(pattern: np.ndarray) -> np.ndarray:
-    """Colour the columns so that two columns sharing a nonzero row differ (largest first)."""
+    """Colour the columns so that two columns sharing a nonzero row differ: the fewer colours
+    of a largest-first greedy colouring and of DSATUR (Brelaz, 1979: next the column whose
+    coloured neighbours use the most colours, ties to the most neighbours). Each colour is
+    one linearisation per stage: DSATUR needs 23 for coach-3d where largest-first needs 27,
+    19 for the coach against 22 (at least the largest row count, 22 and 17)."""
     n = pattern.shape[1]
     p = pattern.astype(np.int64)
     conflict = (p.T @ p) > 0
     np.fill_diagonal(conflict, False)
-    colors = -np.ones(n, dtype=np.int64)
+    degree = conflict.sum(axis=1)
+    largest_first = -np.ones(n, dtype=np.int64)
     for j in np.argsort(-pattern.sum(axis=0), kind="stable"):
         taken = np.zeros(n + 1, dtype=bool)
-        taken[colors[conflict[j] & (colors >= 0)]] = True
-        colors[j] = int(np.argmin(taken))
-    return colors
+        taken[largest_first[conflict[j] & (largest_first >= 0)]] = True
+        largest_first[j] = int(np.argmin(taken))
+    dsatur = -np.ones(n, dtype=np.int64)
+    near = np.zeros((n, n + 1), dtype=bool)  # near[j, c]: a neighbour of j has colour c
+    saturation = np.zeros(n, dtype=np.int64)
+    for _ in range(n):
+        free = np.nonzero(dsatur < 0)[0]
+        j = free[np.lexsort((-degree[free], -saturation[free]))[0]]
+        c = int(np.argmin(near[j]))
+        dsatur[j] = c
+        fresh = conflict[j] & ~near[:, c]
+        near[fresh, c] = True
+        saturation[fresh] += 1
+    return dsatur if dsatur.max(initial=-1) < largest_first.max(initial=-1) else largest_first
 
 
 def detect_sparsity(
