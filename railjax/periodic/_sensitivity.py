@@ -100,7 +100,7 @@ class JacobianSparsity:
         a list of `(rows, cols, colors, mask)` (`(g,)`, `(g, w)`, `(g, w)`, `(g, w)`) and
         the permutation that puts the groups' rows back in order. A group holds the rows
         with `c` to `1.5 c` nonzeros, so padding adds at most half a row's entries (coach-3d:
-        907 slots for 815 entries, where one width for all rows, 22, took 2508). Built
+        961 slots for 815 entries, where one width for all rows, 22, took 2508). Built
         once (the pattern is immutable)."""
         if self._ell is not None:
             return self._ell
