@@ -35,18 +35,11 @@ import diffrax as dfx  # noqa: E402
 import equinox as eqx  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
-from step_anatomy import hunting_state  # noqa: E402
+from step_anatomy import FlangeCase  # noqa: E402
 
-import railjax as rj  # noqa: E402
-from railjax.continuation._problem import StableLens  # noqa: E402
-from railjax.periodic._cycle_branch import (  # noqa: E402
-    _sample_states,
-    jacobian_flow_for,
-    jacobian_stride_for,
-)
 from railjax.periodic._flow import GridSteps  # noqa: E402
-from railjax.periodic._sensitivity import JacobianSparsity, sparsity_for  # noqa: E402
-from railjax.periodic._shooting import CycleProblem, coarser_grid  # noqa: E402
+from railjax.periodic._sensitivity import JacobianSparsity  # noqa: E402
+from railjax.periodic._shooting import coarser_grid  # noqa: E402
 
 HERE = pathlib.Path(__file__).parent
 
@@ -108,16 +101,9 @@ def main():
     ap.add_argument("--loop", type=int, default=2000)
     args = ap.parse_args()
     load0 = os.getloadavg()
-    model = rj.vehicles.load(args.model)
-    params = model.with_speed(args.speed).params
-    f = model.vector_field
-    y = hunting_state(model, params)
-    n = y.shape[0]
-    where = StableLens(model.speed)
-    flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
-    jflow = jacobian_flow_for("auto", flow, n)
-    stride = jacobian_stride_for(flow, jflow)
-    sp = sparsity_for("auto", jflow, f, params, _sample_states([y]), n)
+    case = FlangeCase(args.model, args.speed, args.period)
+    f, params, n, sp = case.f, case.params, case.n, case.sparsity
+    where = case.problem.where
     sp_lf = largest_first(sp)
     rows = {"n_states": n, "nonzeros": int(sp.pattern.sum()), "colours": sp.num_colors,
             "colours_largest_first": sp_lf.num_colors,
@@ -126,7 +112,7 @@ def main():
             "slots_one_width": n * sp.max_row_nonzeros}
 
     # Loops inside one compiled program.
-    yj = jnp.asarray(y)
+    yj = jnp.asarray(case.y)
     p0 = where(params)
     seeds = jnp.asarray(sp.seeds())
     k = sp.num_colors
@@ -164,20 +150,13 @@ def main():
         rows[name] = 1e6 * median_time(fn, (yj, phi0), args.repeats) / args.loop
 
     # The coarse Jacobian, and the stage arithmetic on its grid.
-    idx = next(i for i, nm in enumerate(model.state_names) if nm.startswith("y_ws"))
-    section = rj.periodic.PoincareSection(index=idx, value=jnp.asarray(float(y[idx])))
-    u = jnp.asarray(np.concatenate([y, [args.period]]))
-    p = jnp.asarray(np.float64(args.speed))
+    u, p = case.u, case.p
 
     def coarse_jacobian(sparsity):
-        pr = CycleProblem(f, params, where, section, flow, jacobian_flow=jflow,
-                          jacobian_sparsity=sparsity, frozen_grid=True, jacobian_stride=stride)
+        pr = case.with_sparsity(sparsity)
         grid = jax.jit(lambda u, p: pr.freeze(u, p).grid)(u, p)
-
-        def on(g):
-            return eqx.tree_at(lambda q: q.grid, pr, g, is_leaf=lambda x: x is None)
-
-        return jax.jit(lambda g, u, p: on(g).coarse().residual_and_jacobian(u, p)[1]), grid
+        return jax.jit(lambda g, u, p: case.on(pr, g).coarse().residual_and_jacobian(u, p)[1]), \
+            grid
 
     fa, ga = coarse_jacobian(sp_lf)
     fb, gb = coarse_jacobian(sp)
@@ -189,7 +168,7 @@ def main():
         tb.append(median_time(fb, (gb, u, p), 1))
     rows["jacobian_largest_first_s"] = float(statistics.median(ta))
     rows["jacobian_s"] = float(statistics.median(tb))
-    coarse = coarser_grid(gb, stride)
+    coarse = coarser_grid(gb, case.stride)
     rows["coarse_steps"] = int(jnp.sum(coarse < 1.0))
 
     def trivial(t, s, a):
@@ -199,7 +178,7 @@ def main():
         t1 = jnp.asarray(args.period)
         return dfx.diffeqsolve(dfx.ODETerm(trivial), dfx.Tsit5(), 0.0, t1, None, (y, phi),
                                saveat=dfx.SaveAt(t1=True), stepsize_controller=GridSteps(t1 * g),
-                               adjoint=dfx.ForwardMode(), max_steps=flow.max_steps,
+                               adjoint=dfx.ForwardMode(), max_steps=case.flow.max_steps,
                                throw=False).ys[1][-1]
 
     rows["stage_arithmetic_s"] = median_time(jax.jit(stages), (coarse, yj, phi0), args.repeats)

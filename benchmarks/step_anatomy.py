@@ -73,6 +73,41 @@ def timed(fn, args, repeats):
     return out, float(statistics.median(times))
 
 
+class FlangeCase:
+    """The shooting problem of a branch point at the hunting motion of `hunting_state`, as
+    `continue_cycles` builds it above 20 states: frozen grid, coloured variational Jacobians
+    on every `stride`-th step (Jacobian flow 100x looser). `u`, `p`: the point's unknowns
+    and speed; `on(grid)`: the problem on a grid."""
+
+    def __init__(self, model_name="coach-3d", speed=150.0, period=0.17, sparsity=None):
+        self.model = rj.vehicles.load(model_name)
+        self.params = self.model.with_speed(speed).params
+        self.f = self.model.vector_field
+        self.y = hunting_state(self.model, self.params)
+        self.n = n = self.y.shape[0]
+        idx = next(i for i, name in enumerate(self.model.state_names)
+                   if name.startswith("y_ws"))
+        self.section = rj.periodic.PoincareSection(index=idx,
+                                                   value=jnp.asarray(float(self.y[idx])))
+        self.flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
+        self.jflow = jacobian_flow_for("auto", self.flow, n)
+        self.stride = jacobian_stride_for(self.flow, self.jflow)
+        self.sparsity = sparsity_for("auto", self.jflow, self.f, self.params,
+                                     _sample_states([self.y]), n)
+        self.problem = self.with_sparsity(self.sparsity)
+        self.u = jnp.asarray(np.concatenate([self.y, [period]]))
+        self.p = jnp.asarray(np.float64(speed))
+
+    def with_sparsity(self, sparsity):
+        return CycleProblem(self.f, self.params, StableLens(self.model.speed), self.section,
+                            self.flow, jacobian_flow=self.jflow, jacobian_sparsity=sparsity,
+                            frozen_grid=True, jacobian_stride=self.stride)
+
+    @staticmethod
+    def on(problem, grid):
+        return eqx.tree_at(lambda pr: pr.grid, problem, grid, is_leaf=lambda x: x is None)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", default="coach-3d")
@@ -81,25 +116,12 @@ def main():
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
     load0 = os.getloadavg()
-    model = rj.vehicles.load(args.model)
-    params = model.with_speed(args.speed).params
-    f = model.vector_field
-    y = hunting_state(model, params)
-    n = y.shape[0]
-    idx = next(i for i, name in enumerate(model.state_names) if name.startswith("y_ws"))
-    section = rj.periodic.PoincareSection(index=idx, value=jnp.asarray(float(y[idx])))
-    flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
-    jflow = jacobian_flow_for("auto", flow, n)
-    stride = jacobian_stride_for(flow, jflow)
-    sparsity = sparsity_for("auto", jflow, f, params, _sample_states([y]), n)
-    problem = CycleProblem(f, params, StableLens(model.speed), section, flow,
-                           jacobian_flow=jflow, jacobian_sparsity=sparsity, frozen_grid=True,
-                           jacobian_stride=stride)
-    u = jnp.asarray(np.concatenate([y, [args.period]]))
-    p = jnp.asarray(np.float64(args.speed))
+    case = FlangeCase(args.model, args.speed, args.period)
+    problem, u, p, n, stride, sparsity = (case.problem, case.u, case.p, case.n, case.stride,
+                                          case.sparsity)
 
     def on(grid):
-        return eqx.tree_at(lambda pr: pr.grid, problem, grid, is_leaf=lambda x: x is None)
+        return case.on(problem, grid)
 
     rows = {}
     grid, rows["freeze_s"] = timed(jax.jit(lambda u, p: problem.freeze(u, p).grid), (u, p),
