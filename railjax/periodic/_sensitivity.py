@@ -63,7 +63,7 @@ class JacobianSparsity:
         self.pattern.setflags(write=False)
         self.colors = _greedy_colors(pattern)
         self.colors.setflags(write=False)
-        self._ell = None  # the row-compressed layout, built on the first `matmul`
+        self._groups = None  # the rows grouped for `matmul`, built on its first call
         self._hash = hash((pattern.shape, pattern.tobytes()))
 
     @property
@@ -102,8 +102,8 @@ class JacobianSparsity:
         with `c` to `1.5 c` nonzeros, so padding adds at most half a row's entries (coach-3d:
         961 slots for 815 entries, where one width for all rows, 22, took 2508). Built
         once (the pattern is immutable)."""
-        if self._ell is not None:
-            return self._ell
+        if self._groups is not None:
+            return self._groups
         counts = self.pattern.sum(axis=1).astype(np.int64)
         order = np.argsort(counts, kind="stable")
         groups, start = [], 0
@@ -124,8 +124,8 @@ class JacobianSparsity:
             start = stop
         back = np.empty(self.n, dtype=np.int64)
         back[np.concatenate([g[0] for g in groups])] = np.arange(self.n)
-        self._ell = (groups, back)
-        return self._ell
+        self._groups = (groups, back)
+        return self._groups
 
     def matmul(self, compressed: Array, phi: Array) -> Array:
         """`J @ phi` from `compressed = J @ seeds().T` `(n, num_colors)`, without forming `J`.
