@@ -18,7 +18,6 @@ Run it on one CPU (`taskset -c 0`) to keep XLA's thread pool out of the numbers.
 -> `results/jacobian_pieces_<model>.json`.
 """
 
-import argparse
 import json
 import os
 import pathlib
@@ -93,15 +92,11 @@ def largest_first(sp: JacobianSparsity) -> JacobianSparsity:
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--model", default="coach-3d")
-    ap.add_argument("--speed", type=float, default=150.0)
-    ap.add_argument("--period", type=float, default=0.17)
-    ap.add_argument("--repeats", type=int, default=5)
+    ap = FlangeCase.arguments(__doc__.splitlines()[0])
     ap.add_argument("--loop", type=int, default=2000)
     args = ap.parse_args()
     load0 = os.getloadavg()
-    case = FlangeCase(args.model, args.speed, args.period)
+    case = FlangeCase.from_args(args)
     f, params, n, sp = case.f, case.params, case.n, case.sparsity
     where = case.problem.where
     sp_lf = largest_first(sp)

@@ -104,19 +104,28 @@ class FlangeCase:
                             frozen_grid=True, jacobian_stride=self.stride)
 
     @staticmethod
+    def arguments(description) -> argparse.ArgumentParser:
+        """The command line of a script on this case: model, speed, period, repeats."""
+        ap = argparse.ArgumentParser(description=description)
+        ap.add_argument("--model", default="coach-3d")
+        ap.add_argument("--speed", type=float, default=150.0)
+        ap.add_argument("--period", type=float, default=0.17)
+        ap.add_argument("--repeats", type=int, default=5)
+        return ap
+
+    @classmethod
+    def from_args(cls, args) -> "FlangeCase":
+        return cls(args.model, args.speed, args.period)
+
+    @staticmethod
     def on(problem, grid):
         return eqx.tree_at(lambda pr: pr.grid, problem, grid, is_leaf=lambda x: x is None)
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--model", default="coach-3d")
-    ap.add_argument("--speed", type=float, default=150.0)
-    ap.add_argument("--period", type=float, default=0.17)
-    ap.add_argument("--repeats", type=int, default=5)
-    args = ap.parse_args()
+    args = FlangeCase.arguments(__doc__.splitlines()[0]).parse_args()
     load0 = os.getloadavg()
-    case = FlangeCase(args.model, args.speed, args.period)
+    case = FlangeCase.from_args(args)
     problem, u, p, n, stride, sparsity = (case.problem, case.u, case.p, case.n, case.stride,
                                           case.sparsity)
 
