@@ -55,7 +55,7 @@ def main():
                     help="critical_speeds' cycle_ds_max (default: its own, \"auto\")")
     ap.add_argument("--rtol", type=float, default=None,
                     help="the shooting flow's rtol (Tsit5; atol = rtol / 100); default: "
-                         "critical_speeds' flow, rtol 1e-10")
+                         "critical_speeds' flow, rtol 1e-10 (1e-9 above 20 states)")
     ap.add_argument("--refresh", action="store_true",
                     help="the cycle corrector's chord restarts once with a fresh Jacobian "
                          "(`Chord(refresh=True)`) before Newton's fallback")
@@ -70,6 +70,9 @@ def main():
     ap.add_argument("--threads", type=int, default=None,
                     help="JAX's CPU threads (`rj.set_cpu_threads`; default JAX's, as the "
                          "command line's default)")
+    ap.add_argument("--no-amplitude-thread", action="store_true",
+                    help="the orbits' amplitudes in the run's step (critical_speeds' "
+                         "amplitude_thread=False), not on a second thread beside it")
     ap.add_argument("--tag", default="")
     args = ap.parse_args()
     if args.threads is not None:
@@ -120,7 +123,10 @@ def main():
 
         import diffrax as dfx
 
-        flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)  # critical_speeds' default
+        from railjax.periodic._cycle_branch import shooting_tolerance
+
+        rtol, atol = shooting_tolerance(model.n_states)  # critical_speeds' default
+        flow = rj.Flow(dfx.Tsit5(), rtol=rtol, atol=atol)
         jacobian_flow = dataclasses.replace(flow, rtol=flow.rtol * args.jacobian_loosen,
                                             atol=flow.atol * args.jacobian_loosen)
     shooting_flow = None
@@ -130,6 +136,7 @@ def main():
         shooting_flow = rj.Flow(dfx.Tsit5(), rtol=args.rtol, atol=args.rtol / 100)
     res = rj.critical_speeds(model, v_range=tuple(args.v_range), max_steps_cycles=args.max_steps,
                              flow=shooting_flow,
+                             amplitude_thread=False if args.no_amplitude_thread else "auto",
                              callback=callback, jacobian_flow=jacobian_flow,
                              cycle_ds_max=args.cycle_ds_max or "auto",
                              jacobian_sparsity=None if args.jacobian_sparsity == "none" else "auto")
@@ -143,6 +150,7 @@ def main():
     t_last = steps[-1]["t"] if steps else t_eq
     summary = {
         "model": args.model, "n_states": model.n_states, "threads": args.threads,
+        "amplitude_thread": not args.no_amplitude_thread,
         "v_range": list(args.v_range),
         "jacobian_flow": args.jacobian_flow, "jacobian_loosen": args.jacobian_loosen,
         "rtol": args.rtol,

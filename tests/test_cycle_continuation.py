@@ -264,3 +264,45 @@ def test_a_shooting_step_onto_the_equilibrium_is_not_admissible():
     assert not bool(problem.admissible(u_eq, p_b, u_a, p_a))
     # The equilibrium does solve the shooting residual: the test is what keeps it out.
     assert float(jnp.max(jnp.abs(problem.residual(u_eq, p_b)))) < 1e-12
+
+
+@pytest.mark.parametrize("thread", [True, False])
+def test_amplitudes_beside_the_run_or_in_it(thread, tmp_path, monkeypatch):
+    # The amplitudes integrated on the second thread belong to their own points (each
+    # against its exact cycle), also for a run resumed from a checkpoint, whose first
+    # points come from the file with no amplitude job behind them: those, and only those,
+    # are integrated after the run.
+    import threading
+
+    from railjax.periodic import _cycle_branch
+
+    calls = {"beside": 0, "after": 0}
+    amplitude_of = _cycle_branch._amplitude_of
+
+    def counted(*args):
+        beside = threading.current_thread().name.startswith("railjax-amplitude")
+        calls["beside" if beside else "after"] += 1
+        return amplitude_of(*args)
+
+    monkeypatch.setattr(_cycle_branch, "_amplitude_of", counted)
+    params = subcritical_params(-0.5)
+    h = _hopf(hopf_cartesian, jnp.zeros(2), params)
+    flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
+    path = tmp_path / "run.npz"
+    kw = dict(p_span=(-1.2, -0.02), flow=flow, amplitude_thread=thread, locate=())
+    first = rj.continue_cycles(hopf_cartesian, h, params, mu_lens, max_steps=80,
+                               checkpoint=path, callback=lambda st: int(st.num_steps) >= 10,
+                               **kw)
+    k0 = int(first.num_points)
+    assert k0 >= 10 and calls == {"beside": k0 if thread else 0, "after": 0}
+    cb = rj.continue_cycles(hopf_cartesian, h, params, mu_lens, max_steps=80,
+                            checkpoint=path, **kw)
+    k = int(cb.num_points)
+    assert k > k0
+    assert calls == ({"beside": k, "after": k0} if thread else {"beside": 0, "after": 0})
+    np.testing.assert_array_equal(np.asarray(cb.p[: int(first.num_points)]),
+                                  np.asarray(first.p))
+    check_subcritical_branch(cb)
+    with pytest.raises(ValueError, match="amplitude_thread"):
+        rj.continue_cycles(hopf_cartesian, h, params, mu_lens, p_span=(-1.2, -0.02),
+                           amplitude_thread="yes")

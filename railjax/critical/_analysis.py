@@ -123,6 +123,7 @@ def critical_speeds(
     jacobian_flow="auto",
     jacobian_sparsity="auto",
     frozen_grid="auto",
+    amplitude_thread="auto",
     locate="lowest_fold",
     progress: bool = False,
     lyapunov: bool = False,
@@ -142,8 +143,8 @@ def critical_speeds(
       divide by the speed). An `rj.ODEModel`'s parameter may take any finite range (a normal
       form's unfolding parameter, say), as long as its vector field is finite there.
     - `cycles`: also compute the hunting branch and `v_nlin`.
-    - `flow`: the `Flow` for shooting (default Tsit5, rtol 1e-10; pass an implicit one for
-      stiff models).
+    - `flow`: the `Flow` for shooting (default Tsit5 at rtol 1e-10, or 1e-9 above 20 states,
+      `continue_cycles`' default; pass an implicit one for stiff models).
     - `state`: the state (name or index) whose amplitude is reported (default: the first
       lateral displacement, `y_ws1`).
     - `amplitude`: amplitude of the first cycle off the Hopf point (see `continue_cycles`).
@@ -180,6 +181,8 @@ def critical_speeds(
       `jax.jacfwd` through the solve.
     - `frozen_grid`: freeze the flow's steps within each corrector solve of the hunting
       branch (see `continue_cycles`): "auto" above 20 states, `True` or `False`.
+    - `amplitude_thread`: integrate the hunting orbits' amplitudes on a second thread beside
+      the run (see `continue_cycles`): "auto" where a second CPU is there, `True` or `False`.
     - `progress`: progress bars.
     - `lyapunov`: also compute the first Lyapunov coefficient (third derivatives of the
       model: minutes of compilation for tabulated contact or the coach, and not meaningful
@@ -244,7 +247,8 @@ def critical_speeds(
                          ds_max=float(cycle_ds_max),
                          fold_locator=fold_locator, jacobian_flow=jacobian_flow,
                          jacobian_sparsity=jacobian_sparsity, frozen_grid=frozen_grid,
-                         locate=locate, progress=progress, callback=callback)
+                         amplitude_thread=amplitude_thread, locate=locate,
+                         progress=progress, callback=callback)
     t_cyc = time.perf_counter() - t0
     diagnostics["cycles"] = {"points": int(cb.num_points), "steps": int(cb.num_steps),
                              "newton_iterations": int(np.sum(cb.newton_iterations)),

@@ -391,34 +391,111 @@ def _collocation_start(f, start, params, where, scheme, s0, t0, q, amplitude):
     return u0, tangent
 
 
-def _fill_amplitudes(problem: CycleProblem | CollocationProblem, raw: RawBranch,
-                     k: int) -> RawBranch:
-    """Integrate again the orbits whose amplitude the run's capped integration
-    (`AMPLITUDE_MAX_STEPS`) could not give: with 4 times that budget, then any still missing
-    with the flow's own. diffrax sizes the dense-output buffers by the budget, so the
-    intermediate one costs a fraction of the full one per orbit (coach-3d in flange contact
-    needs 4400-4700 steps per period, about 50 of its 240 orbits: ~2 s each with the flow's
-    100 000-step buffers)."""
-    if isinstance(problem, CollocationProblem):
-        return raw
-    amp = np.array(raw.observed["amplitude"][:k])
-    n = amp.shape[1]
-    for budget in (min(problem.flow.max_steps, 4 * AMPLITUDE_MAX_STEPS), None):
-        redo = np.flatnonzero(~np.all(np.isfinite(amp), axis=1))
-        if redo.size == 0:
-            break
+# One orbit's amplitude (`orbit_amplitude` on the flow's own steps): one compiled program
+# for every branch of the process (and the kernel store's), whatever the budget.
+_amplitude_kernel = kernel(orbit_amplitude, name="cycle_amplitude")
 
-        @eqx.filter_jit
-        def again(u, p, budget=budget):
-            return orbit_amplitude(problem.flow, problem.vector_field, u[:n], u[n],
-                                   problem.params_at(p), problem.amplitude_points,
-                                   max_steps=budget)
 
-        for i in redo:
-            amp[i] = np.asarray(again(raw.u[i], raw.p[i]))
+def _amplitude_of(problem: CycleProblem, u, p, budget: int | None):
+    n = u.shape[0] - 1
+    return _amplitude_kernel(problem.flow, problem.vector_field, u[:n], u[n],
+                             problem.params_at(p), problem.amplitude_points, max_steps=budget)
+
+
+def _key(u, p) -> bytes:
+    return np.asarray(u, dtype=np.float64).tobytes() + np.float64(p).tobytes()
+
+
+class _AmplitudeWorker:
+    """A `run_continuation` callback that integrates the amplitude of every accepted orbit
+    on a second thread while the run goes on (`CycleProblem(observe_amplitude=False)`).
+
+    On a machine with a free CPU that takes the amplitude integration, one period of the
+    orbit (~10 % of a flange-contact step of coach-3d), off the run's critical path. The
+    integration is the flow's own adaptive one with `AMPLITUDE_MAX_STEPS` (as
+    `_fill_amplitudes` uses), not the step's frozen grid; the values agree to the flow's
+    tolerance. Results are keyed by the point itself, so a resumed run (whose earlier
+    points come from the checkpoint) and an interrupted one (whose last point may have
+    no job) match them correctly; `_fill_amplitudes` integrates any point without one.
+    """
+
+    def __init__(self, problem: CycleProblem, user=None):
+        import concurrent.futures
+
+        self.problem, self.user = problem, user
+        self.budget = min(problem.flow.max_steps, AMPLITUDE_MAX_STEPS)
+        self.pool = concurrent.futures.ThreadPoolExecutor(
+            max_workers=1, thread_name_prefix="railjax-amplitude")
+        self.jobs = {}
+
+    def __call__(self, state) -> bool:
+        if bool(state.accepted):
+            u, p = np.asarray(state.u), np.asarray(state.p)
+            self.jobs[_key(u, p)] = self.pool.submit(
+                lambda: np.asarray(_amplitude_of(self.problem, u, p, self.budget)))
+        return bool(self.user(state)) if self.user is not None else False
+
+    def fill(self, raw: RawBranch, k: int) -> RawBranch:
+        """The branch with the amplitudes of its first `k` points where a job has them
+        (NaN elsewhere, for `_fill_amplitudes`); waits for the jobs, then ends the thread."""
+        amp = np.array(raw.observed["amplitude"][:k])
+        u, p = np.asarray(raw.u[:k]), np.asarray(raw.p[:k])
+        try:
+            for i in range(k):
+                job = self.jobs.get(_key(u[i], p[i]))
+                if job is not None:
+                    try:
+                        amp[i] = job.result()
+                    except Exception:  # noqa: BLE001 - integrated again by _fill_amplitudes
+                        amp[i] = np.nan
+        finally:
+            self.close()
+        return _with_amplitudes(raw, amp, k)
+
+    def close(self) -> None:
+        self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _with_amplitudes(raw: RawBranch, amp, k: int) -> RawBranch:
     amp_all = jnp.asarray(raw.observed["amplitude"]).at[:k].set(jnp.asarray(amp))
     observed = {**raw.observed, "amplitude": amp_all}
     return eqx.tree_at(lambda r: r.observed, raw, observed)
+
+
+def _spare_cpu() -> bool:
+    """Whether this process may run on more than one CPU."""
+    import os
+
+    try:
+        return len(os.sched_getaffinity(0)) > 1
+    except AttributeError:  # not Linux
+        return (os.cpu_count() or 1) > 1
+
+
+def _fill_amplitudes(problem: CycleProblem | CollocationProblem, raw: RawBranch,
+                     k: int) -> RawBranch:
+    """Integrate the orbits whose amplitude is missing: those of a run without them in its
+    observables (`observe_amplitude=False`, or points restored from a checkpoint of such
+    a run) with `AMPLITUDE_MAX_STEPS`, and those that the capped integration could not
+    give with 4 times that budget, then any still missing with the flow's own. diffrax
+    sizes the dense-output buffers by the budget, so the intermediate one costs a fraction
+    of the full one per orbit (coach-3d in flange contact needs 4400-4700 steps per
+    period, about 50 of its 240 orbits: ~2 s each with the flow's 100 000-step buffers)."""
+    if isinstance(problem, CollocationProblem):
+        return raw
+    amp = np.array(raw.observed["amplitude"][:k])
+    budgets = (min(problem.flow.max_steps, AMPLITUDE_MAX_STEPS),
+               min(problem.flow.max_steps, 4 * AMPLITUDE_MAX_STEPS), None)
+    # The first budget only for points that no integration has tried: a NaN from the run's
+    # own (in `observe`) already ran out of that budget.
+    tried = problem.observe_amplitude
+    for budget in budgets[1:] if tried else budgets:
+        redo = np.flatnonzero(~np.all(np.isfinite(amp), axis=1))
+        if redo.size == 0:
+            break
+        for i in redo:
+            amp[i] = np.asarray(_amplitude_of(problem, raw.u[i], raw.p[i], budget))
+    return _with_amplitudes(raw, amp, k)
 
 
 class _NoiseWatch:
@@ -514,6 +591,22 @@ def corrector_tolerance(n: int) -> float:
     tolerance stays at 1e-8, and Newton's closing iteration polishes each point beyond it.)
     """
     return 1e-9 if n <= 20 else 1e-8
+
+
+def shooting_tolerance(n: int) -> tuple[float, float]:
+    """The default `(rtol, atol)` of the shooting flow (Tsit5) of a cycle branch of `n`
+    states: `(1e-10, 1e-12)` up to 20 states, `(1e-9, 1e-11)` above.
+
+    Above 20 states (where the corrector's tolerance is 1e-8, `corrector_tolerance`, and the
+    step grid is frozen within each step) a tenfold looser flow takes 0.62x the steps per
+    period (coach-3d: 3255 against 5211 at 150 m/s in flange contact, 645 against 1016 at
+    70 m/s), and every residual, Jacobian and amplitude costs that fraction. What it moves:
+    coach-3d's `v_nlin` by 1.5e-8 m/s (60.062542636 against 60.062542651), and the leading
+    Floquet multiplier of the corrector's Jacobians (100x looser still, `jacobian_flow`) by
+    1.6e-5 relative at 70 m/s against 5e-6 (a 1e-12 reference); in flange contact those
+    Jacobians carry 6e-4 already at 1e-10, from the kinks of the contact geometry
+    (`benchmarks/README.md`, "v24")."""
+    return (1e-10, 1e-12) if n <= 20 else (1e-9, 1e-11)
 
 
 def _sample_states(base, per_scale: int = 4, scales=(1e-4, 1e-3, 1e-2)) -> np.ndarray:
@@ -898,6 +991,7 @@ def continue_cycles(
     jacobian_flow="auto",
     jacobian_sparsity="auto",
     frozen_grid="auto",
+    amplitude_thread="auto",
     method="shooting",
     callback=None,
     progress: bool = False,
@@ -919,8 +1013,10 @@ def continue_cycles(
     - `p_span`: `(p_min, p_max)`.
     - `section`: the Poincare section (default: the cycle's own, or through the equilibrium
       in its most oscillating component for a Hopf start).
-    - `flow`: the `Flow` (default: the cycle's own, else `Flow(diffrax.Tsit5(), rtol=1e-10,
-      atol=1e-12)`; pass an implicit one, `Flow(rtol=1e-10, atol=1e-12)`, for stiff models).
+    - `flow`: the `Flow` (default: the cycle's own, else `Flow(diffrax.Tsit5(), rtol, atol)`
+      with `(rtol, atol)` `(1e-10, 1e-12)` up to 20 states and `(1e-9, 1e-11)` above
+      (`shooting_tolerance`); pass an implicit one, `Flow(rtol=1e-10, atol=1e-12)`, for
+      stiff models).
     - `amplitude`: for a Hopf start, the size of the first predicted cycle: its point on
       the section is `u* + amplitude Re(q)`, `q` the critical eigenvector of unit 2-norm
       (so its max-norm distance from `u*` is at most `amplitude`). Default: the normal
@@ -978,6 +1074,11 @@ def continue_cycles(
       on the residual on that coarse grid first (`Chord(coarse=True)`: half the cost of a
       fine residual there) and corrects to the fine one in one or two iterations, the
       points keeping `flow`'s accuracy.
+    - `amplitude_thread`: integrate the amplitude of each accepted orbit (the `amplitude` of
+      the branch, one period of the orbit) on a second thread while the run goes on
+      (`True`), or in the run's step (`False`); "auto" (default): `True` where the process
+      may run on more than one CPU. Shooting only; the two agree to the flow's tolerance
+      (the thread's integration takes the flow's own steps, the step's the frozen grid).
     - `method`: the discretisation of the cycles: "shooting" (default: single shooting on
       the section with `flow`, Schupp's method) or "collocation" (`Collocation()`: Radau
       IIA collocation on a fixed mesh of 16 intervals of degree 6, `CollocationProblem`),
@@ -1012,19 +1113,25 @@ def continue_cycles(
             isinstance(locate, tuple) and all(k in _CYCLE_EVENTS for k in locate)):
         raise ValueError(f'locate must be "all", "lowest_fold" or a tuple of kinds from '
                          f"{_CYCLE_EVENTS}, got {locate!r}")
-    if flow is None:
-        # Explicit by default: shooting integrates one period many times, and Tsit5 costs
-        # ~100x less per step than Kvaerno5 here; pass `flow=rj.Flow()` for stiff models.
-        flow = Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12) if not isinstance(start, Cycle) \
-            else start.flow
     if not isinstance(start, (Cycle, SpecialPoint)):
         raise ValueError(f"start must be a Cycle or a Hopf SpecialPoint, got {type(start)}")
     user_algorithm = algorithm
     n_states = int(np.shape(start.y0 if isinstance(start, Cycle) else start.y)[0])
+    if flow is None:
+        # Explicit by default: shooting integrates one period many times, and Tsit5 costs
+        # ~100x less per step than Kvaerno5 here; pass `flow=rj.Flow()` for stiff models.
+        rtol, atol = shooting_tolerance(n_states)
+        flow = Flow(dfx.Tsit5(), rtol=rtol, atol=atol) if not isinstance(start, Cycle) \
+            else start.flow
     fold_locator = fold_locator_for(fold_locator, n_states)
     jacobian_flow = jacobian_flow_for(jacobian_flow, flow, n_states)
     if frozen_grid == "auto":
         frozen_grid = n_states > 20
+    if amplitude_thread == "auto":
+        amplitude_thread = _spare_cpu()
+    if not isinstance(amplitude_thread, bool):
+        raise ValueError(f'amplitude_thread must be True, False or "auto", got '
+                         f"{amplitude_thread!r}")
     if not isinstance(frozen_grid, bool):
         raise ValueError(f'frozen_grid must be True, False or "auto", got {frozen_grid!r}')
     stride = jacobian_stride_for(flow, jacobian_flow) if frozen_grid else None
@@ -1088,13 +1195,26 @@ def continue_cycles(
                 else 10.0 * max(amp0, 1e-12) * np.sqrt(points),
                 p_scale=p_scale if p_scale is not None else float(p_span[1] - p_span[0]) / 10,
             )
-        watch = callback
+        worker = None
+        if scheme is None and amplitude_thread:
+            problem = dataclasses.replace(problem, observe_amplitude=False)
+            watch = worker = _AmplitudeWorker(problem, callback)
+        else:
+            watch = callback
         if scheme is None and not frozen_grid:
             watch = _NoiseWatch(problem, alg, float(alg.stepsize.ds_max)
-                                if hasattr(alg.stepsize, "ds_max") else ds_max, callback)
-        raw = run_continuation(problem, alg, u0, jnp.asarray(np.float64(p0)), p_span=p_span,
-                               max_steps=max_steps, direction=side, callback=watch,
-                               progress=progress, tangent=tangent, checkpoint=checkpoint)
+                                if hasattr(alg.stepsize, "ds_max") else ds_max, watch)
+        try:
+            raw = run_continuation(problem, alg, u0, jnp.asarray(np.float64(p0)),
+                                   p_span=p_span, max_steps=max_steps, direction=side,
+                                   callback=watch, progress=progress, tangent=tangent,
+                                   checkpoint=checkpoint)
+        except BaseException:
+            if worker is not None:
+                worker.close()
+            raise
+        if worker is not None:
+            raw = worker.fill(raw, int(raw.num_points))
         if isinstance(watch, _NoiseWatch) and watch.stopped:
             raw = eqx.tree_at(lambda r: r.result, raw, RESULTS.noise_floor)
         return raw, problem, alg, sec, u0, p0, nominal, amp0

@@ -131,6 +131,9 @@ class CycleProblem(AbstractContinuationProblem):
     - `section`: the `PoincareSection` (phase condition).
     - `flow`: the `Flow` that integrates; its adjoint must allow forward mode.
     - `amplitude_points`: samples per period for the `"amplitude"` observable.
+    - `observe_amplitude`: integrate the amplitude in `observe` (default `True`); `False`
+      leaves it NaN there, for a caller that integrates the branch's orbits itself
+      (`continue_cycles` does, beside the run, on a machine with a second CPU).
     - `jacobian_flow`: the `Flow` for the corrector's Jacobians (the monodromy matrices),
       default `None`: `flow`. A looser one (say `rtol` 100x `flow`'s) makes every Jacobian
       cheaper while the residual, and so every point of the branch, keeps `flow`'s
@@ -171,6 +174,7 @@ class CycleProblem(AbstractContinuationProblem):
     section: PoincareSection = eqx.field(default_factory=PoincareSection)
     flow: Flow = eqx.field(default_factory=Flow)
     amplitude_points: int = eqx.field(default=64, static=True)
+    observe_amplitude: bool = eqx.field(default=True, static=True)
     jacobian_flow: Flow | None = None
     jacobian_sparsity: JacobianSparsity | None = eqx.field(default=None, static=True)
     frozen_grid: bool = eqx.field(default=False, static=True)
@@ -288,6 +292,9 @@ class CycleProblem(AbstractContinuationProblem):
     def observe(self, u, p, jac_u):
         s, period = u[:-1], u[-1]
         mu = floquet_multipliers(monodromy_from_jacobian(jac_u))
+        if not self.observe_amplitude:
+            amp = jnp.full(s.shape, jnp.nan, dtype=s.dtype)
+            return {"multipliers": mu, "period": period, "amplitude": amp}
         # On a frozen grid the point was corrected on those steps: the amplitude takes them.
         amp = orbit_amplitude(
             self.flow, self.vector_field, s, period, self.params_at(p), self.amplitude_points,
