@@ -55,7 +55,7 @@ def main():
                     help="critical_speeds' cycle_ds_max (default: its own, \"auto\")")
     ap.add_argument("--rtol", type=float, default=None,
                     help="the shooting flow's rtol (Tsit5; atol = rtol / 100); default: "
-                         "critical_speeds' flow, rtol 1e-10 (1e-9 above 20 states)")
+                         "critical_speeds' flow (default_shooting_flow)")
     ap.add_argument("--refresh", action="store_true",
                     help="the cycle corrector's chord restarts once with a fresh Jacobian "
                          "(`Chord(refresh=True)`) before Newton's fallback")
@@ -70,6 +70,10 @@ def main():
     ap.add_argument("--threads", type=int, default=None,
                     help="JAX's CPU threads (`rj.set_cpu_threads`; default JAX's, as the "
                          "command line's default)")
+    ap.add_argument("--pcoeff", type=float, default=0.0,
+                    help="with --rtol: the step-size controller's pcoeff (0.3 for PI)")
+    ap.add_argument("--icoeff", type=float, default=1.0,
+                    help="with --rtol: the step-size controller's icoeff (0.4 for PI)")
     ap.add_argument("--no-amplitude-thread", action="store_true",
                     help="the orbits' amplitudes in the run's step (critical_speeds' "
                          "amplitude_thread=False), not on a second thread beside it")
@@ -123,17 +127,17 @@ def main():
 
         import diffrax as dfx
 
-        from railjax.periodic._cycle_branch import shooting_tolerance
+        from railjax.periodic._cycle_branch import default_shooting_flow
 
-        rtol, atol = shooting_tolerance(model.n_states)  # critical_speeds' default
-        flow = rj.Flow(dfx.Tsit5(), rtol=rtol, atol=atol)
+        flow = default_shooting_flow(model.n_states)  # critical_speeds' default
         jacobian_flow = dataclasses.replace(flow, rtol=flow.rtol * args.jacobian_loosen,
                                             atol=flow.atol * args.jacobian_loosen)
     shooting_flow = None
     if args.rtol is not None:
         import diffrax as dfx
 
-        shooting_flow = rj.Flow(dfx.Tsit5(), rtol=args.rtol, atol=args.rtol / 100)
+        shooting_flow = rj.Flow(dfx.Tsit5(), rtol=args.rtol, atol=args.rtol / 100,
+                                pcoeff=args.pcoeff, icoeff=args.icoeff)
     res = rj.critical_speeds(model, v_range=tuple(args.v_range), max_steps_cycles=args.max_steps,
                              flow=shooting_flow,
                              amplitude_thread=False if args.no_amplitude_thread else "auto",
@@ -153,7 +157,7 @@ def main():
         "amplitude_thread": not args.no_amplitude_thread,
         "v_range": list(args.v_range),
         "jacobian_flow": args.jacobian_flow, "jacobian_loosen": args.jacobian_loosen,
-        "rtol": args.rtol,
+        "rtol": args.rtol, "pcoeff": args.pcoeff, "icoeff": args.icoeff,
         "jacobian_sparsity": args.jacobian_sparsity,
         "jacobian_sparsity_used": diag["cycles"].get("jacobian_sparsity"),
         "cycle_ds_max": args.cycle_ds_max, "curvature": not args.no_curvature,

@@ -141,6 +141,8 @@ def _encode_flow(flow) -> dict:
         "solver": type(flow.solver).__name__,
         "rtol": flow.rtol,
         "atol": flow.atol,
+        "pcoeff": flow.pcoeff,
+        "icoeff": flow.icoeff,
         "max_steps": flow.max_steps,
         "dt0": flow.dt0,
         "adjoint": type(flow.adjoint).__name__,
@@ -329,6 +331,7 @@ def _decode_flow(node):
                       f"({node['stepsize_controller']}); using PIDController(rtol, atol)",
                       stacklevel=4)
     return Flow(solver=solver, rtol=node["rtol"], atol=node["atol"],
+                pcoeff=node.get("pcoeff", 0.0), icoeff=node.get("icoeff", 1.0),
                 max_steps=node["max_steps"], adjoint=adjoint, dt0=node["dt0"])
 
 

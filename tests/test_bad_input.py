@@ -177,6 +177,10 @@ def test_strategy_arguments():
         rj.NewtonCountStepSize(ds=1.0, ds_max=0.1)
     with pytest.raises(ValueError, match="rtol > 0 and atol > 0"):
         rj.Flow(rtol=-1.0)
+    with pytest.raises(ValueError, match="pcoeff >= 0 and icoeff > 0"):
+        rj.Flow(pcoeff=-0.3)
+    with pytest.raises(ValueError, match="pcoeff >= 0 and icoeff > 0"):
+        rj.Flow(icoeff=0.0)
     with pytest.raises(ValueError, match=r"direction must be \+1 or -1"):
         rj.PoincareSection(index=0, value=0.0, direction=3)
 

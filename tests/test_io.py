@@ -109,6 +109,21 @@ def test_cycle_branch_round_trip(tmp_path):
     assert (back.flow.rtol, back.flow.atol) == (cyc.flow.rtol, cyc.flow.atol)
 
 
+def test_flow_controller_round_trip(tmp_path):
+    # A PI controller's coefficients come back; a file from before they were saved reads
+    # as the integral controller it was made with.
+    cs, _ = compute_toy()
+    flow = rj.Flow(dfx.Tsit5(), rtol=1e-9, atol=1e-11, pcoeff=0.3, icoeff=0.4)
+    cyc = dataclasses.replace(cs.cycles, flow=flow)
+    back = rj.io.load(rj.io.save(cyc, tmp_path / "pi"))
+    assert (back.flow.pcoeff, back.flow.icoeff) == (0.3, 0.4)
+    assert back.flow.controller() == flow.controller()
+    from railjax.io import _decode_flow, _encode_flow
+
+    old = {k: v for k, v in _encode_flow(flow).items() if k not in ("pcoeff", "icoeff")}
+    assert (_decode_flow(old).pcoeff, _decode_flow(old).icoeff) == (0.0, 1.0)
+
+
 def test_cycle_branch_with_jacobian_sparsity_round_trip(tmp_path):
     # A large model's branch carries the sparsity pattern of its corrector's Jacobians.
     cs, _ = compute_toy()

@@ -593,20 +593,21 @@ def corrector_tolerance(n: int) -> float:
     return 1e-9 if n <= 20 else 1e-8
 
 
-def shooting_tolerance(n: int) -> tuple[float, float]:
-    """The default `(rtol, atol)` of the shooting flow (Tsit5) of a cycle branch of `n`
-    states: `(1e-10, 1e-12)` up to 20 states, `(1e-9, 1e-11)` above.
+def default_shooting_flow(n: int) -> Flow:
+    """The shooting flow of a cycle branch of `n` states when none is given: Tsit5 at
+    `rtol = 1e-10, atol = 1e-12` up to 20 states; above, `rtol = 1e-9, atol = 1e-11` with
+    the PI step-size controller (`pcoeff = 0.3, icoeff = 0.4`).
 
     Above 20 states (where the corrector's tolerance is 1e-8, `corrector_tolerance`, and the
-    step grid is frozen within each step) a tenfold looser flow takes 0.62x the steps per
-    period (coach-3d: 3255 against 5211 at 150 m/s in flange contact, 645 against 1016 at
-    70 m/s), and every residual, Jacobian and amplitude costs that fraction. What it moves:
-    coach-3d's `v_nlin` by 1.5e-8 m/s (60.062542636 against 60.062542651), and the leading
-    Floquet multiplier of the corrector's Jacobians (100x looser still, `jacobian_flow`) by
-    1.6e-5 relative at 70 m/s against 5e-6 (a 1e-12 reference); in flange contact those
-    Jacobians carry 6e-4 already at 1e-10, from the kinks of the contact geometry
-    (`benchmarks/README.md`, "v24")."""
-    return (1e-10, 1e-12) if n <= 20 else (1e-9, 1e-11)
+    step grid is frozen within each step) every residual, Jacobian and amplitude costs in
+    proportion to the steps per period. On coach-3d's flange orbits (`flange_steps.py`),
+    against Tsit5 1e-10 with diffrax's integral controller (5203 accepted + 1274 rejected
+    steps, 2.3e-8 from a Dopri8 reference over a period): the integral controller at 1e-9
+    takes 3251 + 766 but ends 1.0e-6 off; the PI controller at 1e-9 takes 3640 + 420 and
+    ends 8.1e-8 off (`benchmarks/README.md`, "v24")."""
+    if n <= 20:
+        return Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
+    return Flow(dfx.Tsit5(), rtol=1e-9, atol=1e-11, pcoeff=0.3, icoeff=0.4)
 
 
 def _sample_states(base, per_scale: int = 4, scales=(1e-4, 1e-3, 1e-2)) -> np.ndarray:
@@ -1013,9 +1014,9 @@ def continue_cycles(
     - `p_span`: `(p_min, p_max)`.
     - `section`: the Poincare section (default: the cycle's own, or through the equilibrium
       in its most oscillating component for a Hopf start).
-    - `flow`: the `Flow` (default: the cycle's own, else `Flow(diffrax.Tsit5(), rtol, atol)`
-      with `(rtol, atol)` `(1e-10, 1e-12)` up to 20 states and `(1e-9, 1e-11)` above
-      (`shooting_tolerance`); pass an implicit one, `Flow(rtol=1e-10, atol=1e-12)`, for
+    - `flow`: the `Flow` (default: the cycle's own, else `default_shooting_flow(n)`: Tsit5
+      at rtol 1e-10 up to 20 states, above at rtol 1e-9 with the PI step-size controller);
+      pass an implicit one, `Flow(rtol=1e-10, atol=1e-12)`, for
       stiff models).
     - `amplitude`: for a Hopf start, the size of the first predicted cycle: its point on
       the section is `u* + amplitude Re(q)`, `q` the critical eigenvector of unit 2-norm
@@ -1120,9 +1121,7 @@ def continue_cycles(
     if flow is None:
         # Explicit by default: shooting integrates one period many times, and Tsit5 costs
         # ~100x less per step than Kvaerno5 here; pass `flow=rj.Flow()` for stiff models.
-        rtol, atol = shooting_tolerance(n_states)
-        flow = Flow(dfx.Tsit5(), rtol=rtol, atol=atol) if not isinstance(start, Cycle) \
-            else start.flow
+        flow = default_shooting_flow(n_states) if not isinstance(start, Cycle) else start.flow
     fold_locator = fold_locator_for(fold_locator, n_states)
     jacobian_flow = jacobian_flow_for(jacobian_flow, flow, n_states)
     if frozen_grid == "auto":

@@ -80,6 +80,11 @@ class Flow(eqx.Module):
         `diffrax.Tsit5()` or `diffrax.Dopri8()` are cheaper per step and compile faster.
     - `rtol`, `atol`: tolerances of the default `PIDController`; also used by implicit
         solvers' stage iterations.
+    - `pcoeff`, `icoeff`: that controller's proportional and integral coefficients
+        (default 0 and 1: diffrax's integral controller). `pcoeff=0.3, icoeff=0.4` is the PI
+        controller of Hairer and Wanner (and diffrax's documentation): on coach-3d's flange
+        orbits Tsit5 with it rejects half the steps and ends 12x closer to the solution at
+        rtol 1e-9 (`benchmarks/README.md`, `flange_steps.py`).
     - `max_steps`: step budget per integration. With the default `ForwardMode` adjoint it
         costs no memory, so it can be generous.
     - `adjoint`: default `diffrax.ForwardMode()`, so that `jax.jvp`, `jax.linearize` and
@@ -113,6 +118,8 @@ class Flow(eqx.Module):
     solver: dfx.AbstractSolver = eqx.field(default_factory=_default_solver)
     rtol: float = 1e-8
     atol: float = 1e-10
+    pcoeff: float = 0.0
+    icoeff: float = 1.0
     max_steps: int = 100_000
     adjoint: dfx.AbstractAdjoint = dfx.ForwardMode()
     dt0: float | None = None
@@ -123,11 +130,15 @@ class Flow(eqx.Module):
             raise ValueError(f"Flow needs rtol > 0 and atol > 0, got {self.rtol}, {self.atol}.")
         if self.max_steps < 1:
             raise ValueError(f"Flow needs max_steps >= 1, got {self.max_steps}.")
+        if not (self.pcoeff >= 0 and self.icoeff > 0):
+            raise ValueError(f"Flow needs pcoeff >= 0 and icoeff > 0, got {self.pcoeff}, "
+                             f"{self.icoeff}.")
 
     def controller(self) -> dfx.AbstractStepSizeController:
         if self.stepsize_controller is not None:
             return self.stepsize_controller
-        return dfx.PIDController(rtol=self.rtol, atol=self.atol)
+        return dfx.PIDController(rtol=self.rtol, atol=self.atol, pcoeff=self.pcoeff,
+                                 icoeff=self.icoeff)
 
     def solve(
         self,
