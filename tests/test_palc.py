@@ -1,5 +1,6 @@
 """Pseudo-arclength continuation of equilibria against exact answers."""
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -124,3 +125,45 @@ def test_point_tangent_and_bordered_determinant_from_one_factorisation():
         assert abs(float(tests[1]) - sign * np.exp(logdet / (m + 1))) < 1e-12 * np.exp(
             logdet / (m + 1))
         assert float(tests[0]) == float(tau[-1])
+
+
+def circle_field(t, y, params):
+    # Equilibria on the unit circle u^2 + mu^2 = 1.
+    return jnp.stack([y[0] ** 2 + params["mu"] ** 2 - 1.0])
+
+
+@pytest.mark.parametrize("degrees", [60.0, 75.0])
+def test_tangent_off_the_branch_is_replaced_by_the_chord(degrees):
+    # A tangent `degrees` off the branch (as a Jacobian of limited accuracy gives at a
+    # nearly singular point): every step converges on the circle `tan(angle) |ds|` from
+    # its predictor, beyond `max_correction |ds|`, however short. The second such step in
+    # proportion replaces the tangent by the chord to its converged point, and the run
+    # goes on along the circle.
+    problem = rj.continuation.EquilibriumProblem(circle_field, {"mu": jnp.asarray(0.0)},
+                                                 mu_lens)
+    alg = rj.PALC(stepsize=rj.NewtonCountStepSize(ds=0.05, ds_max=0.1))
+    state = alg.start(problem, jnp.asarray([1.0]), jnp.asarray(0.0), jnp.asarray(1.0))
+    state = alg.step(problem, state, jnp.asarray([-2.0, 2.0]), 100)  # corrects the start
+    assert bool(state.accepted) and abs(float(state.u[0]) - 1.0) < 1e-12
+    # At (1, 0) the branch runs along +mu; turn the tangent towards -u by `degrees`.
+    a = np.radians(degrees)
+    state = eqx.tree_at(lambda s: s.tau, state, jnp.asarray([-np.sin(a), np.cos(a)]))
+    rejected = 0
+    for _ in range(4):
+        state = alg.step(problem, state, jnp.asarray([-2.0, 2.0]), 100)
+        if bool(state.accepted):
+            break
+        rejected += 1
+    assert bool(state.accepted) and rejected == 2
+    u, mu = float(state.u[0]), float(state.p)
+    assert abs(u * u + mu * mu - 1.0) < 1e-10 and mu > 0 and u > 0
+    # The tangent at the accepted point is the circle's again (its Jacobian's).
+    np.testing.assert_allclose(np.asarray(state.tau), [-mu, u], atol=1e-8)
+    # Without the chord (max_correction so large that nothing is far) the same steps are
+    # accepted at once: the replacement changes nothing where the test never fires.
+    wide = eqx.tree_at(lambda al: al.max_correction, alg, 10.0)
+    s2 = alg.step(problem, alg.start(problem, jnp.asarray([1.0]), jnp.asarray(0.0),
+                                     jnp.asarray(1.0)), jnp.asarray([-2.0, 2.0]), 100)
+    s2 = eqx.tree_at(lambda s: s.tau, s2, jnp.asarray([-np.sin(a), np.cos(a)]))
+    s2 = wide.step(problem, s2, jnp.asarray([-2.0, 2.0]), 100)
+    assert bool(s2.accepted) and float(s2.far_ratio) == 0.0

@@ -241,7 +241,7 @@ def run_continuation_scan(
     return _raw(buffers, n, state.num_steps, state.result)
 
 
-_CHECKPOINT_FORMAT = 4  # 3: ContinuationState.num_residual; 4: kappa, num_coarse
+_CHECKPOINT_FORMAT = 5  # 3: ContinuationState.num_residual; 4: kappa, num_coarse; 5: far_ratio
 
 
 def _save_checkpoint(path, state: ContinuationState, records) -> None:

@@ -51,6 +51,8 @@ class ContinuationState(eqx.Module):
     num_coarse: Int[Array, ""]  # of those, on the problem's coarse level (`Chord.coarse`)
     accepted: Bool[Array, ""]  # did the last step add a point?
     num_fail: Int[Array, ""]  # consecutive failed corrections
+    # dist / |ds| of the last step if it converged too far from its predictor (else 0)
+    far_ratio: Float[Array, ""]
     num_steps: Int[Array, ""]  # attempted steps
     done: Bool[Array, ""]
     first: Bool[Array, ""]  # the start point is not corrected yet (see `PALC.start`)
@@ -77,7 +79,15 @@ class PALC(eqx.Module):
       the weighted arclength (a step of `ds` moves about `ds * u_scale` in the state when the
       branch is vertical, `ds * p_scale` in the parameter when it is horizontal).
     - `max_correction`: a converged correction farther than `max_correction * |ds|` from the
-      predictor is rejected as a jump to another branch, and the step is shrunk.
+      predictor is rejected as a jump to another branch, and the step is shrunk. If the
+      next, shorter step lands as far in proportion (its distance over `|ds|` at most 1.5
+      times the last one's), the fault is the tangent's, not a jump's: another branch
+      lies at a finite distance, which a shorter step does not shrink. The tangent is
+      then replaced by the chord from the point to that converged one (and the
+      curvature dropped) for the next try. A tangent from a Jacobian of limited accuracy
+      at a nearly singular point (coach-3d at 150.7 m/s, the corrector's coarse-grid
+      Jacobian, bordered condition number 1e8) pointed 70 degrees off the branch; every
+      shorter step converged 2.4 to 3.1 times its length away, down to the minimum step.
     - `start_tries`: how often a start correction that has not converged is continued from
       its last iterate (never from one that left `p_span` by more than its width).
     - `max_growth`: a corrector whose Newton step grows more than this factor from one
@@ -372,6 +382,7 @@ class PALC(eqx.Module):
             num_coarse=jnp.zeros((), i32),
             accepted=jnp.asarray(False),
             num_fail=jnp.zeros((), i32),
+            far_ratio=jnp.zeros((), dtype),
             num_steps=jnp.zeros((), i32),
             done=jnp.asarray(False),
             first=jnp.asarray(True),
@@ -416,12 +427,16 @@ class PALC(eqx.Module):
         jac = sol.jac[:m]
         finite_z = jnp.all(jnp.isfinite(z_new))
         dist = jnp.sqrt(jnp.sum(w * (z_new - z_pred) ** 2))
-        ok = (
-            converged
-            & finite_z
-            & (first | (dist <= self.max_correction * jnp.abs(state.ds) + 1e-12))
-            & (first | problem.admissible(z_new[:m], z_new[m], state.u, state.p))
-        )
+        near = dist <= self.max_correction * jnp.abs(state.ds) + 1e-12
+        admissible = problem.admissible(z_new[:m], z_new[m], state.u, state.p)
+        ok = converged & finite_z & (first | near) & (first | admissible)
+        # Converged, admissible and too far: a jump, or a tangent off the branch (see
+        # `max_correction`).
+        far = converged & finite_z & ~first & ~near & admissible
+        ratio = dist / jnp.where(state.ds == 0, 1.0, jnp.abs(state.ds))
+        realign = far & (state.far_ratio > 0) & (ratio <= 1.5 * state.far_ratio)
+        chord_dir = (z_new - z) * jnp.sign(state.ds)
+        chord_dir = chord_dir / jnp.maximum(jnp.sqrt(jnp.sum(w * chord_dir**2)), 1e-300)
         u_new, p_new = z_new[:m], z_new[m]
         # Evaluate the new point's Jacobian, tangent and spectrum; discarded if not ok.
         u_eval = jnp.where(ok, u_new, state.u)
@@ -478,8 +493,8 @@ class PALC(eqx.Module):
         return ContinuationState(
             u=pick(u_new, u_keep),
             p=jnp.where(ok, p_new, p_keep),
-            tau=pick(tau, state.tau),
-            kappa=pick(kappa, state.kappa),
+            tau=jnp.where(realign, chord_dir, pick(tau, state.tau)),
+            kappa=jnp.where(realign, 0.0, pick(kappa, state.kappa)),
             ds=ds_next,
             jac=pick(jac, state.jac),
             observed=pick(observed, state.observed),
@@ -490,6 +505,7 @@ class PALC(eqx.Module):
             num_coarse=jnp.asarray(n_coarse, jnp.int32),
             accepted=ok,
             num_fail=num_fail,
+            far_ratio=jnp.where(far & ~realign, ratio, 0.0).astype(dtype),
             num_steps=num_steps,
             done=done,
             first=first & ~ok,
