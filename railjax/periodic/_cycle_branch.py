@@ -595,19 +595,22 @@ def corrector_tolerance(n: int) -> float:
 
 def default_shooting_flow(n: int) -> Flow:
     """The shooting flow of a cycle branch of `n` states when none is given: Tsit5 at
-    `rtol = 1e-10, atol = 1e-12` up to 20 states; above, `rtol = 1e-9, atol = 1e-11` with
-    the PI step-size controller (`pcoeff = 0.3, icoeff = 0.4`).
+    `rtol = 1e-10, atol = 1e-12` up to 20 states, at `rtol = 1e-9, atol = 1e-11` above.
 
     Above 20 states (where the corrector's tolerance is 1e-8, `corrector_tolerance`, and the
     step grid is frozen within each step) every residual, Jacobian and amplitude costs in
-    proportion to the steps per period. On coach-3d's flange orbits (`flange_steps.py`),
-    against Tsit5 1e-10 with diffrax's integral controller (5203 accepted + 1274 rejected
-    steps, 2.3e-8 from a Dopri8 reference over a period): the integral controller at 1e-9
-    takes 3251 + 766 but ends 1.0e-6 off; the PI controller at 1e-9 takes 3640 + 420 and
-    ends 8.1e-8 off (`benchmarks/README.md`, "v24")."""
+    proportion to the steps per period, and the tenfold looser flow takes 0.62x of them
+    (coach-3d at 150 m/s in flange contact: 3255 against 5211; at 70 m/s 645 against
+    1016). What it moves: coach-3d's `v_nlin` by 1.5e-8 m/s (60.062542636 against
+    60.062542651), the end of a period of flange-contact hunting from 2.3e-8 to 1.0e-6 off
+    a Dopri8 reference (`flange_steps.py`), the leading Floquet multiplier of the
+    corrector's Jacobians (100x looser still, `jacobian_flow`) from 5e-6 to 1.6e-5 relative
+    at 70 m/s; in flange contact those carry 6e-4 already at 1e-10, from the kinks of the
+    contact geometry. `Flow(pcoeff=0.3, icoeff=0.4)` (the PI controller) ends that period
+    8.1e-8 off at 1e-9 for 12 % more steps (`benchmarks/README.md`, "v24")."""
     if n <= 20:
         return Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
-    return Flow(dfx.Tsit5(), rtol=1e-9, atol=1e-11, pcoeff=0.3, icoeff=0.4)
+    return Flow(dfx.Tsit5(), rtol=1e-9, atol=1e-11)
 
 
 def _sample_states(base, per_scale: int = 4, scales=(1e-4, 1e-3, 1e-2)) -> np.ndarray:
@@ -1015,9 +1018,8 @@ def continue_cycles(
     - `section`: the Poincare section (default: the cycle's own, or through the equilibrium
       in its most oscillating component for a Hopf start).
     - `flow`: the `Flow` (default: the cycle's own, else `default_shooting_flow(n)`: Tsit5
-      at rtol 1e-10 up to 20 states, above at rtol 1e-9 with the PI step-size controller);
-      pass an implicit one, `Flow(rtol=1e-10, atol=1e-12)`, for
-      stiff models).
+      at rtol 1e-10 up to 20 states, 1e-9 above); pass an implicit one,
+      `Flow(rtol=1e-10, atol=1e-12)`, for stiff models).
     - `amplitude`: for a Hopf start, the size of the first predicted cycle: its point on
       the section is `u* + amplitude Re(q)`, `q` the critical eigenvector of unit 2-norm
       (so its max-norm distance from `u*` is at most `amplitude`). Default: the normal
