@@ -44,6 +44,7 @@ import railjax as rj  # noqa: E402
 from railjax.continuation._problem import StableLens  # noqa: E402
 from railjax.periodic._cycle_branch import (  # noqa: E402
     _sample_states,
+    default_shooting_flow,
     jacobian_flow_for,
     jacobian_stride_for,
 )
@@ -79,7 +80,8 @@ class FlangeCase:
     on every `stride`-th step (Jacobian flow 100x looser). `u`, `p`: the point's unknowns
     and speed; `on(grid)`: the problem on a grid."""
 
-    def __init__(self, model_name="coach-3d", speed=150.0, period=0.17, sparsity=None):
+    def __init__(self, model_name="coach-3d", speed=150.0, period=0.17, sparsity=None,
+                 flow=None):
         self.model = rj.vehicles.load(model_name)
         self.params = self.model.with_speed(speed).params
         self.f = self.model.vector_field
@@ -89,7 +91,9 @@ class FlangeCase:
                    if name.startswith("y_ws"))
         self.section = rj.periodic.PoincareSection(index=idx,
                                                    value=jnp.asarray(float(self.y[idx])))
-        self.flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
+        # The default shooting flow (v24: rtol 1e-9 above 20 states; the v23 and earlier
+        # numbers of these scripts were measured at 1e-10, `--rtol 1e-10`).
+        self.flow = default_shooting_flow(n) if flow is None else flow
         self.jflow = jacobian_flow_for("auto", self.flow, n)
         self.stride = jacobian_stride_for(self.flow, self.jflow)
         self.sparsity = sparsity_for("auto", self.jflow, self.f, self.params,
@@ -111,11 +115,16 @@ class FlangeCase:
         ap.add_argument("--speed", type=float, default=150.0)
         ap.add_argument("--period", type=float, default=0.17)
         ap.add_argument("--repeats", type=int, default=5)
+        ap.add_argument("--rtol", type=float, default=None,
+                        help="the shooting flow's rtol (Tsit5, atol = rtol / 100); default: "
+                             "continue_cycles' default_shooting_flow")
         return ap
 
     @classmethod
     def from_args(cls, args) -> "FlangeCase":
-        return cls(args.model, args.speed, args.period)
+        flow = None if args.rtol is None else rj.Flow(dfx.Tsit5(), rtol=args.rtol,
+                                                      atol=args.rtol / 100)
+        return cls(args.model, args.speed, args.period, flow=flow)
 
     @staticmethod
     def on(problem, grid):

@@ -171,8 +171,9 @@ def critical_speeds(
       two branch points, `RESULTS.not_requested`), "all", or a tuple of kinds. On the coach
       each further located point costs about as much as 5-30 branch steps.
     - `jacobian_flow`: the `Flow` of the shooting corrector's Jacobians (see
-      `continue_cycles`): "auto" takes `flow` at 100x looser tolerances for models of more
-      than 20 states (the branch points keep `flow`'s accuracy; the Floquet multipliers
+      `continue_cycles`): "auto" takes `flow` at 100x looser tolerances (rtol no looser
+      than 1e-8) for models of more than 20 states (the branch points keep `flow`'s
+      accuracy; the Floquet multipliers
       carry the looser flow's error: on the coach 2e-5 relative in the leading one,
       against 2e-6 with `flow`).
     - `jacobian_sparsity`: how those Jacobians are computed (see `continue_cycles`):

@@ -326,7 +326,14 @@ def jacobian_flow_for(jacobian_flow, flow: Flow, n: int) -> Flow | None:
             raise ValueError(f'jacobian_flow must be "auto", None or a Flow, got {jacobian_flow!r}')
         if n <= 20 or flow.stepsize_controller is not None:
             return None
-        return dataclasses.replace(flow, rtol=100 * flow.rtol, atol=100 * flow.atol)
+        # 100x looser, but no looser than rtol 1e-8: with 1e-7 Jacobians (the 1e-9 flow
+        # times 100) train-2's chord stalled near its in-phase / anti-phase branch point at
+        # 94.3 m/s, and the branch crawled there in steps of 5e-4 until its budget ran out;
+        # with 1e-8 it took the steps of the 1e-10 flow's run.
+        factor = min(100.0, max(1e-8 / flow.rtol, 1.0))
+        if factor <= 1.0:
+            return None
+        return dataclasses.replace(flow, rtol=factor * flow.rtol, atol=factor * flow.atol)
     if jacobian_flow is not None and not isinstance(jacobian_flow, Flow):
         raise ValueError(f"jacobian_flow must be \"auto\", None or a Flow, got "
                          f"{type(jacobian_flow).__name__}")
@@ -1052,7 +1059,8 @@ def continue_cycles(
       system (which needs second derivatives too).
     - `jacobian_flow`: the `Flow` of the corrector's Jacobians (monodromies), see
       `CycleProblem`: "auto" (for more than 20 states, `flow` with `rtol` and `atol` 100x
-      looser, which takes about 2.5x fewer steps with Tsit5; else `flow` itself), `None`
+      looser but `rtol` no looser than 1e-8: 10x for the default 1e-9 flow, which takes
+      1.6x fewer steps with Tsit5, 2.5x for 100x; else `flow` itself), `None`
       (`flow`) or a `Flow`. The points of the branch satisfy the residual at `flow`'s
       accuracy either way; the multipliers are as accurate as this flow.
     - `jacobian_sparsity`: how the corrector's Jacobians are computed, see `CycleProblem`:
