@@ -143,8 +143,8 @@ def critical_speeds(
       divide by the speed). An `rj.ODEModel`'s parameter may take any finite range (a normal
       form's unfolding parameter, say), as long as its vector field is finite there.
     - `cycles`: also compute the hunting branch and `v_nlin`.
-    - `flow`: the `Flow` for shooting (default Tsit5 at rtol 1e-10, at 1e-9 above 20 states:
-      `continue_cycles`' default; pass an implicit one for stiff models).
+    - `flow`: the `Flow` for shooting (default Tsit5, rtol 1e-10; pass an implicit one for
+      stiff models).
     - `state`: the state (name or index) whose amplitude is reported (default: the first
       lateral displacement, `y_ws1`).
     - `amplitude`: amplitude of the first cycle off the Hopf point (see `continue_cycles`).

@@ -602,22 +602,19 @@ def corrector_tolerance(n: int) -> float:
 
 def default_shooting_flow(n: int) -> Flow:
     """The shooting flow of a cycle branch of `n` states when none is given: Tsit5 at
-    `rtol = 1e-10, atol = 1e-12` up to 20 states, at `rtol = 1e-9, atol = 1e-11` above.
+    `rtol = 1e-10, atol = 1e-12`.
 
-    Above 20 states (where the corrector's tolerance is 1e-8, `corrector_tolerance`, and the
-    step grid is frozen within each step) every residual, Jacobian and amplitude costs in
-    proportion to the steps per period, and the tenfold looser flow takes 0.62x of them
-    (coach-3d at 150 m/s in flange contact: 3255 against 5211; at 70 m/s 645 against
-    1016). What it moves: coach-3d's `v_nlin` by 1.5e-8 m/s (60.062542636 against
-    60.062542651), the end of a period of flange-contact hunting from 2.3e-8 to 1.0e-6 off
-    a Dopri8 reference (`flange_steps.py`), the leading Floquet multiplier of the
-    corrector's Jacobians (100x looser still, `jacobian_flow`) from 5e-6 to 1.6e-5 relative
-    at 70 m/s; in flange contact those carry 6e-4 already at 1e-10, from the kinks of the
-    contact geometry. `Flow(pcoeff=0.3, icoeff=0.4)` (the PI controller) ends that period
-    8.1e-8 off at 1e-9 for 12 % more steps (`benchmarks/README.md`, "v24")."""
-    if n <= 20:
-        return Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
-    return Flow(dfx.Tsit5(), rtol=1e-9, atol=1e-11)
+    Tried above 20 states and not kept (`benchmarks/README.md`, "v24"): rtol 1e-9 takes
+    0.62x the steps per period (coach-3d at 150 m/s in flange contact: 3255 against 5211)
+    and moves coach-3d's `v_nlin` by 1.5e-8 m/s, but the end of a period of flange-contact
+    hunting is 1.0e-6 off a Dopri8 reference against 2.3e-8 (`flange_steps.py`); with the
+    Jacobians 100x looser (1e-7) train-2's branch crawled near its branch point at 94.3 m/s
+    until its step budget ran out, and with them at 1e-8 (`jacobian_flow`'s cap) coach-3d
+    took longer than at 1e-10 (474 s against 445 s fresh). The PI controller
+    (`Flow(pcoeff=0.3, icoeff=0.4)`) ends that period 8.1e-8 off at 1e-9, for 12 % more
+    steps than the integral one."""
+    del n  # one flow for every size, for now
+    return Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
 
 
 def _sample_states(base, per_scale: int = 4, scales=(1e-4, 1e-3, 1e-2)) -> np.ndarray:
@@ -1025,7 +1022,7 @@ def continue_cycles(
     - `section`: the Poincare section (default: the cycle's own, or through the equilibrium
       in its most oscillating component for a Hopf start).
     - `flow`: the `Flow` (default: the cycle's own, else `default_shooting_flow(n)`: Tsit5
-      at rtol 1e-10 up to 20 states, 1e-9 above); pass an implicit one,
+      at rtol 1e-10, atol 1e-12); pass an implicit one,
       `Flow(rtol=1e-10, atol=1e-12)`, for stiff models).
     - `amplitude`: for a Hopf start, the size of the first predicted cycle: its point on
       the section is `u* + amplitude Re(q)`, `q` the critical eigenvector of unit 2-norm
@@ -1059,8 +1056,8 @@ def continue_cycles(
       system (which needs second derivatives too).
     - `jacobian_flow`: the `Flow` of the corrector's Jacobians (monodromies), see
       `CycleProblem`: "auto" (for more than 20 states, `flow` with `rtol` and `atol` 100x
-      looser but `rtol` no looser than 1e-8: 10x for the default 1e-9 flow, which takes
-      1.6x fewer steps with Tsit5, 2.5x for 100x; else `flow` itself), `None`
+      looser but `rtol` no looser than 1e-8, which takes about 2.5x fewer steps with Tsit5
+      from the default 1e-10; else `flow` itself), `None`
       (`flow`) or a `Flow`. The points of the branch satisfy the residual at `flow`'s
       accuracy either way; the multipliers are as accurate as this flow.
     - `jacobian_sparsity`: how the corrector's Jacobians are computed, see `CycleProblem`:
