@@ -418,7 +418,8 @@ class _AmplitudeWorker:
     on a second thread while the run goes on (`CycleProblem(observe_amplitude=False)`).
 
     On a machine with a free CPU that takes the amplitude integration, one period of the
-    orbit (~10 % of a flange-contact step of coach-3d), off the run's critical path. The
+    orbit, off the run's critical path (coach-3d: 40 s of 289 s of accepted steps,
+    `benchmarks/README.md`, "v24"). The
     integration is the flow's own adaptive one with `AMPLITUDE_MAX_STEPS` (as
     `_fill_amplitudes` uses), not the step's frozen grid; the values agree to the flow's
     tolerance. Results are keyed by the point itself, so a resumed run (whose earlier
