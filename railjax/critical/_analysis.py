@@ -7,7 +7,6 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from .._kernels import kernel
 from .._misc import check_float64
 from .._results import RESULTS, is_normal_stop, raise_if
 from ..continuation._branch import EquilibriumBranch, SpecialPoint, state_index
@@ -16,19 +15,21 @@ from ..continuation._problem import set_param
 from ..periodic._cycle_branch import (
     CycleBranch,
     CycleSpecialPoint,
+    _amplitude_kernel,
     continue_cycles,
     fold_locator_for,
 )
 from ..periodic._flow import Flow
-from ..periodic._shooting import CycleProblem, orbit_amplitude
+from ..periodic._shooting import CycleProblem
 from ._direct import _unpack
 from ._guesses import FoldGuess, HopfGuess
 from ._model import ODEModel
 
-# The amplitude of the cycle at `v_nlin`: one compiled program (kept in the kernel store),
-# where the eager call compiled its integration, sampling and refinement piece by piece
-# after the branch (about 30 programs, 7 s on the coach in a fresh process).
-_fold_amplitude = kernel(orbit_amplitude, name="fold_amplitude")
+# The amplitude of the cycle at `v_nlin`: the branch's own amplitude kernel (one compiled
+# program, kept in the kernel store), where the eager call compiled its integration,
+# sampling and refinement piece by piece after the branch (about 30 programs, 7 s on the
+# coach in a fresh process).
+_fold_amplitude = _amplitude_kernel
 
 
 class CriticalSpeeds(eqx.Module):

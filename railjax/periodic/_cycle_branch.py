@@ -419,12 +419,12 @@ class _AmplitudeWorker:
 
     On a machine with a free CPU that takes the amplitude integration, one period of the
     orbit, off the run's critical path (coach-3d: 40 s of 289 s of accepted steps,
-    `benchmarks/README.md`, "v24"). The
-    integration is the flow's own adaptive one with `AMPLITUDE_MAX_STEPS` (as
-    `_fill_amplitudes` uses), not the step's frozen grid; the values agree to the flow's
-    tolerance. Results are keyed by the point itself, so a resumed run (whose earlier
-    points come from the checkpoint) and an interrupted one (whose last point may have
-    no job) match them correctly; `_fill_amplitudes` integrates any point without one.
+    `benchmarks/README.md`, "v24"). The integration is the flow's own adaptive one with
+    `AMPLITUDE_MAX_STEPS` (as `_fill_amplitudes` uses), not the step's frozen grid; the
+    values agree to the flow's tolerance. Results are keyed by the point itself, so a
+    resumed run (whose earlier points come from the checkpoint) and an interrupted one
+    (whose last point may have no job) match them correctly; `_fill_amplitudes`
+    integrates any point without one.
     """
 
     def __init__(self, problem: CycleProblem, user=None):
