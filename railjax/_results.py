@@ -39,8 +39,10 @@ class RESULTS(eqx.Enumeration):
     no_fold = "The unstable cycle branch left `v_range` without a fold."
     cycles_failed = "The cycle branch ended abnormally (see `cycles.result`)."
     cycles_unfinished = (
-        "The hunting branch stopped while still descending below every fold it located: the "
-        "nonlinear critical speed is lower (raise `max_steps_cycles`; see `cycles.result`)."
+        "The hunting branch stopped inside `v_range` (its step budget, a callback, or a noise "
+        "floor while descending): it may fold below the lowest speed it reached, so the "
+        "nonlinear critical speed is not known (raise `max_steps_cycles`; see "
+        "`cycles.result` and `diagnostics['v_nlin_at_most']`)."
     )
     optimiser_failed = "The optimiser did not converge within `max_steps`."
     points_failed = "Some points failed (see `ok` and `errors`)."

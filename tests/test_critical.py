@@ -56,6 +56,52 @@ def test_unfinished_branch_gives_no_v_nlin(exact_cs):
     assert abs(cs.v_lin + 0.1) < 1e-10
 
 
+def three_folds(t, y, params):
+    """g = mu + shift - k h(r^2), h(rho) = rho^4 / 4 - 7 rho^3 / 3 + 7 rho^2 - 8 rho.
+
+    The cycles lie on mu = -shift + k h(rho), with h' = (rho - 1)(rho - 2)(rho - 4): from the
+    Hopf point at mu = -shift the branch falls to a fold at rho = 1, rises to one at
+    rho = 2 and falls to the lowest at rho = 4, mu = -shift - 16 k / 3, before it leaves.
+    The radial Floquet exponent is -2 pi 2 rho k h'(rho): a small k keeps the unstable
+    cycles' multipliers moderate (about 12 at most for k = 0.02).
+    """
+    x, v = y[0], y[1]
+    rho = x * x + v * v
+    h = rho**4 / 4 - 7 * rho**3 / 3 + 7 * rho**2 - 8 * rho
+    g = params["mu"] + params["shift"] - params["k"] * h
+    return jnp.stack([g * x - v, g * v + x])
+
+
+def test_branch_stopped_after_a_fold_gives_no_v_nlin():
+    # A branch that turned back up from a fold and stopped inside v_range has not shown
+    # that it stays above that fold: here it falls again, to a lower one. Stopped on its
+    # way up from the first fold (mu = -0.1 - 37 k / 12), critical_speeds must not report
+    # that fold as v_nlin; the whole branch gives the lowest (mu = -0.1 - 16 k / 3).
+    k = 0.02
+    par = {name: jnp.asarray(v) for name, v in dict(mu=-1.5, shift=0.1, k=k).items()}
+    problem = rj.ODEModel(three_folds, par, lambda p: p["mu"], jnp.zeros(2))
+    flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
+    first, second, lowest = -0.1 - 37 * k / 12, -0.1 - 8 * k / 3, -0.1 - 16 * k / 3
+    seen = []
+
+    def stop_on_the_way_up(state):
+        if bool(state.accepted):
+            seen.append(float(state.p))
+        return len(seen) > 2 and min(seen) < first + 1e-3 and seen[-1] > min(seen) + 2e-3
+
+    cs = rj.critical_speeds(problem, v_range=(-1.5, 0.4), flow=flow,
+                            callback=stop_on_the_way_up)
+    assert seen[-1] < second  # stopped below the second fold (rho = 2)
+    assert cs.result == rj.RESULTS.cycles_unfinished and np.isnan(cs.v_nlin)
+    assert abs(cs.diagnostics["v_nlin_at_most"] - first) < 1e-8
+    assert abs(cs.fold.p - first) < 1e-8
+    whole = rj.critical_speeds(problem, v_range=(-1.5, 0.4), flow=flow)
+    assert whole.result == rj.RESULTS.successful
+    assert whole.cycles.result == rj.RESULTS.reached_p_max
+    assert abs(whole.v_nlin - lowest) < 1e-8
+    assert abs(whole.v_lin + 0.1) < 1e-10
+
+
 def test_ends_lowest():
     # The rule behind `cycles_unfinished`: the branch's last point is its lowest, still
     # descending, and below the lowest located fold (train-2's branch at 60 steps: folds at

@@ -40,7 +40,8 @@ class CriticalSpeeds(eqx.Module):
     - `v_lin`: linear critical speed (first Hopf point of the stationary solution), m/s.
     - `v_nlin`: nonlinear critical speed (lowest fold of the hunting branch), m/s; equal to
       `v_lin` when the Hopf point is supercritical and no fold lies below it; NaN if the
-      cycle branch left `v_range` without a fold.
+      cycle branch left `v_range` without a fold, or if it stopped inside `v_range` (then
+      `result` says why and `diagnostics["v_nlin_at_most"]` bounds it).
     - `hopf_frequency`: hunting frequency at the Hopf point, Hz.
     - `hopf_type`: "subcritical" (cycles bend back below `v_lin`) or "supercritical", read
       off the computed cycle branch; `lyapunov` is the first Lyapunov coefficient (only
@@ -49,12 +50,18 @@ class CriticalSpeeds(eqx.Module):
     - `equilibria`, `cycles`: the branches; `hopf_guess`, `fold_guess` start the direct
       solves of `linear_critical_speed` / `nonlinear_critical_speed`.
     - `diagnostics`: steps, Newton iterations, result codes, wall times.
-    - `result`: `RESULTS.successful`, `RESULTS.no_hopf_point` (no `v_lin`),
-      `RESULTS.no_fold` (the unstable cycle branch left `v_range`: no `v_nlin`) or
-      `RESULTS.cycles_failed` (the cycle branch ended abnormally before a fold) or
-      `RESULTS.cycles_unfinished` (the branch stopped, at its step budget or a noise floor,
-      while still descending below every fold it located: `v_nlin` is NaN and
-      `diagnostics["v_nlin_at_most"]` the speed it reached).
+    - `result`: `RESULTS.successful` (the hunting branch left `v_range` or closed on
+      itself: its lowest fold is `v_nlin`), `RESULTS.no_hopf_point` (no `v_lin`),
+      `RESULTS.no_fold` (the unstable cycle branch left `v_range` without a fold: no
+      `v_nlin`), `RESULTS.cycles_unfinished` (the branch stopped inside `v_range`, at its
+      step budget or a callback's request, or at a noise floor while still descending:
+      further on it may fold lower than any speed it reached) or `RESULTS.cycles_failed`
+      (the branch ended abnormally inside `v_range`). In the last two `v_nlin` is NaN,
+      `diagnostics["v_nlin_at_most"]` the lowest speed the branch reached (or its lowest
+      fold, or `v_lin`) and `fold` the lowest fold located, if any. A branch that turns
+      back up from a fold has not shown that it stays above it: train-2 with a looser
+      flow stopped at its budget at 94.3 m/s after a fold at 93.51 m/s, and its whole
+      branch runs down to 60.05 m/s.
     """
 
     v_lin: float
@@ -107,6 +114,13 @@ def _ends_lowest(p_cyc: np.ndarray, v_nlin: float) -> bool:
         return False
     descending = p_cyc[-1] < p_cyc[-2] and int(np.argmin(p_cyc)) == p_cyc.size - 1
     return bool(descending and not (np.isfinite(v_nlin) and p_cyc[-1] >= v_nlin))
+
+
+def _left_range(result) -> bool:
+    """Whether a hunting branch ended by leaving `v_range` (or closing on itself): only
+    then has it shown every speed at which its cycles exist in that range."""
+    return any(bool(result == r) for r in (RESULTS.reached_p_max, RESULTS.reached_p_min,
+                                           RESULTS.closed_loop))
 
 
 def critical_speeds(
@@ -277,9 +291,9 @@ def critical_speeds(
         v_nlin, fold_amp, fold_period = h.p, 0.0, 2 * np.pi / h.omega
     else:
         v_nlin, fold_amp, fold_period = np.nan, np.nan, np.nan
-        diagnostics["note"] = "the unstable cycle branch left v_range without a fold"
     result = RESULTS.successful
     unfinished = hopf_type == "subcritical" and _ends_lowest(p_cyc, v_nlin)
+    left = _left_range(cb.result)
     if unfinished and not bool(cb.result == RESULTS.reached_p_min):
         # The branch stopped (step budget, noise floor, ...) while still descending, below
         # any fold it located: cycles exist at lower speeds, so that fold is not v_nlin.
@@ -287,14 +301,36 @@ def critical_speeds(
                                "lowest located fold and still descending: v_nlin is lower "
                                "(raise max_steps_cycles)")
         diagnostics["v_nlin_at_most"] = float(p_cyc[-1])
-        v_nlin, fold_amp, fold_period, fold, fold_guess = np.nan, np.nan, np.nan, None, None
+        v_nlin, fold_amp, fold_period = np.nan, np.nan, np.nan
         result = RESULTS.cycles_unfinished
     elif unfinished:
         diagnostics["note"] = "the unstable cycle branch left v_range below its folds"
         v_nlin, fold_amp, fold_period, fold, fold_guess = np.nan, np.nan, np.nan, None, None
         result = RESULTS.no_fold
+    elif not left and np.isfinite(v_nlin):
+        # Turned back up from its lowest fold (or rising from a supercritical Hopf point)
+        # but stopped inside v_range: further on the branch may fold back below that
+        # speed (train-2 at a looser flow stopped at 94.3 m/s, its budget, after a fold at
+        # 93.51; the whole branch runs down to 60.05 m/s). That speed bounds v_nlin.
+        bound = float(min(v_nlin, np.nanmin(p_cyc)))
+        diagnostics["note"] = (f"the hunting branch stopped at {p_cyc[-1]:.6g} m/s inside "
+                               "v_range (see cycles.result): it may fold below the lowest "
+                               f"speed found, {bound:.6g} m/s (raise max_steps_cycles)")
+        diagnostics["v_nlin_at_most"] = bound
+        v_nlin, fold_amp, fold_period = np.nan, np.nan, np.nan
+        result = (RESULTS.cycles_unfinished if is_normal_stop(cb.result)
+                  else RESULTS.cycles_failed)
     elif not np.isfinite(v_nlin):
-        result = RESULTS.no_fold if is_normal_stop(cb.result) else RESULTS.cycles_failed
+        if left:
+            diagnostics["note"] = "the unstable cycle branch left v_range without a fold"
+            result = RESULTS.no_fold
+        elif is_normal_stop(cb.result):
+            diagnostics["note"] = (f"the hunting branch stopped at {p_cyc[-1]:.6g} m/s inside "
+                                   "v_range before a fold (raise max_steps_cycles)")
+            diagnostics["v_nlin_at_most"] = float(np.nanmin(p_cyc))
+            result = RESULTS.cycles_unfinished
+        else:
+            result = RESULTS.cycles_failed
     raise_if(throw, result, "critical_speeds")
     return CriticalSpeeds(h.p, v_nlin, h.frequency, hopf_type, h.lyapunov, fold_amp,
                           fold_period, state_name, eq, cb, h, fold, hopf_guess, fold_guess,
