@@ -51,6 +51,10 @@ def main():
     ap.add_argument("--jacobian-loosen", type=float, default=None,
                     help="experiment: Jacobian flow = the shooting flow with rtol and atol "
                          "times this factor (overrides --jacobian-flow)")
+    ap.add_argument("--variational-scheme", choices=["auto", "stages", "rk4"], default="auto",
+                    help="critical_speeds' variational_scheme: its default (rk4 on the frozen "
+                         "grid) or the exact derivative of the discrete flow map (stages, "
+                         "before v25)")
     ap.add_argument("--cycle-ds-max", type=float, default=None,
                     help="critical_speeds' cycle_ds_max (default: its own, \"auto\")")
     ap.add_argument("--rtol", type=float, default=None,
@@ -143,7 +147,8 @@ def main():
                              amplitude_thread=False if args.no_amplitude_thread else "auto",
                              callback=callback, jacobian_flow=jacobian_flow,
                              cycle_ds_max=args.cycle_ds_max or "auto",
-                             jacobian_sparsity=None if args.jacobian_sparsity == "none" else "auto")
+                             jacobian_sparsity=None if args.jacobian_sparsity == "none" else "auto",
+                             variational_scheme=args.variational_scheme)
     total = time.perf_counter() - t_start
     diag = res.diagnostics
     t_eq = diag["equilibria"]["wall_s"]
@@ -157,6 +162,7 @@ def main():
         "amplitude_thread": not args.no_amplitude_thread,
         "v_range": list(args.v_range),
         "jacobian_flow": args.jacobian_flow, "jacobian_loosen": args.jacobian_loosen,
+        "variational_scheme": args.variational_scheme,
         "rtol": args.rtol, "pcoeff": args.pcoeff, "icoeff": args.icoeff,
         "jacobian_sparsity": args.jacobian_sparsity,
         "jacobian_sparsity_used": diag["cycles"].get("jacobian_sparsity"),

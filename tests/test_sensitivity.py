@@ -163,6 +163,41 @@ def test_variational_flow_on_a_coarser_frozen_grid():
     assert np.all(np.isnan(phi(fine, jnp.full_like(grid, jnp.nan))))
 
 
+def test_variational_rk4_is_fourth_order_and_keeps_the_primal():
+    # y' = p A y on uniform grids of 20, 40 and 80 steps: the RK4 sensitivity converges to
+    # expm(p A T) at order 4 (error ratio 16 per halving), dy(T)/dp to T A expm(p A T) y0,
+    # and y(T) is the flow's own method on the grid (Tsit5, as `flow_on_grid`).
+    a, y0, params, f, sp = _linear_problem()
+    t1 = jnp.asarray(1.3)
+    flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12, max_steps=128)
+    e = scipy.linalg.expm(0.7 * 1.3 * a)
+    dp_exact = 1.3 * a @ e @ np.asarray(y0)
+    where = lambda q: q["p"]  # noqa: E731
+    run = jax.jit(lambda y, g: variational_flow(flow, f, y, params, where, t1, sp, grid=g,
+                                                scheme="rk4"))
+    errors = []
+    for steps in (20, 40, 80):
+        grid = jnp.concatenate([jnp.linspace(0.0, 1.0, steps + 1),
+                                jnp.ones((128 - steps,))])
+        y1, phi, dp = run(y0, grid)
+        primal = flow.flow_on_grid(f, y0, params, t1, grid)
+        np.testing.assert_allclose(y1, primal, rtol=0, atol=1e-13)
+        errors.append((np.max(np.abs(np.asarray(phi) - e)),
+                       np.max(np.abs(np.asarray(dp) - dp_exact))))
+    errors = np.asarray(errors)
+    ratios = errors[:-1] / errors[1:]
+    assert np.all((ratios > 12) & (ratios < 20)), ratios
+    assert errors[-1, 0] < 1e-7
+    # A failed grid gives NaN; the scheme needs a grid and a known name.
+    assert np.all(np.isnan(run(y0, jnp.full((129,), jnp.nan))[1]))
+    with pytest.raises(ValueError, match="grid"):
+        variational_flow(flow, f, y0, params, where, t1, sp, scheme="rk4")
+    with pytest.raises(ValueError, match="scheme"):
+        variational_flow(flow, f, y0, params, where, t1, sp, scheme="rk5")
+    with pytest.raises(ValueError, match="variational_scheme"):
+        CycleProblem(f, params, where, SECTION, flow, variational_scheme="euler")
+
+
 def forced_field(t, y, params):
     """The subcritical normal form driving 20 decaying states (block lower triangular).
 
@@ -225,7 +260,8 @@ def test_detect_sparsity_refuses_a_pattern_that_the_check_states_break():
     assert detect_sparsity(f, {}, below, check_states=above) is None
 
 
-def test_continue_cycles_auto_takes_the_coloured_jacobians():
+@pytest.mark.parametrize("scheme", ["auto", "stages"])
+def test_continue_cycles_auto_takes_the_coloured_jacobians(scheme):
     # 22 states, the planar subcritical problem driving 20 more: the fold of cycles is the
     # exact mu = -1 of the planar problem (the driven states do not feed back).
     params = subcritical_params(-0.5)
@@ -235,7 +271,8 @@ def test_continue_cycles_auto_takes_the_coloured_jacobians():
                           period_guess=float(ex["period"]))
     flow = rj.Flow(dfx.Tsit5(), rtol=1e-10, atol=1e-12)
     cb = rj.continue_cycles(forced_field, cycle, params, mu_lens, p_span=(-1.2, -0.2),
-                            flow=flow, max_steps=40, direction=-1, events=("fold",))
+                            flow=flow, max_steps=40, direction=-1, events=("fold",),
+                            variational_scheme=scheme)
     assert cb.jacobian_sparsity is not None and cb.jacobian_sparsity.num_colors <= 4
     (fold,) = cb.fold_points()
     assert fold.converged and abs(fold.p - (-1.0)) < 1e-8
@@ -247,8 +284,17 @@ def test_continue_cycles_auto_takes_the_coloured_jacobians():
     rates = 1.0 + np.arange(20) / 4.0
     exact = np.sort(np.concatenate([[1.0, np.exp(period * (4 * r2 - 4 * r2 * r2))],
                                     np.exp(-rates * period)]))
-    np.testing.assert_allclose(np.sort(np.abs(np.asarray(cb.multipliers[k]))), exact,
-                               rtol=1e-6, atol=1e-12)
+    got = np.sort(np.abs(np.asarray(cb.multipliers[k])))
+    if scheme == "stages":
+        # The exact derivative of the strided grid's Tsit5 map: rtol 1e-8 accurate.
+        np.testing.assert_allclose(got, exact, rtol=1e-6, atol=1e-12)
+    else:
+        # "auto" on a frozen grid is RK4 on the sensitivity, O(h^4) on the grid of the
+        # 1e-8 flow: 1e-6 relative for the leading multipliers (6e-8 for the trivial one,
+        # against 4e-9 with "stages"), the strongly damped ones 5e-5 relative, 2e-10 in
+        # absolute value (what stability depends on is the distance from |mu| = 1).
+        np.testing.assert_allclose(got[-4:], exact[-4:], rtol=2e-6, atol=0)
+        np.testing.assert_allclose(got[:-4], exact[:-4], rtol=0, atol=1e-9)
 
 
 def test_jacobian_sparsity_bad_input():

@@ -138,6 +138,7 @@ def critical_speeds(
     jacobian_flow="auto",
     jacobian_sparsity="auto",
     frozen_grid="auto",
+    variational_scheme="auto",
     amplitude_thread="auto",
     locate="lowest_fold",
     progress: bool = False,
@@ -197,6 +198,10 @@ def critical_speeds(
       `jax.jacfwd` through the solve.
     - `frozen_grid`: freeze the flow's steps within each corrector solve of the hunting
       branch (see `continue_cycles`): "auto" above 20 states, `True` or `False`.
+    - `variational_scheme`: how those Jacobians integrate the sensitivity on the frozen grid
+      (see `continue_cycles`): "auto" (RK4 with the field's Jacobian at step ends and
+      midpoints, a third of the linearisations), "rk4" or "stages" (the exact derivative of
+      the discrete flow map).
     - `amplitude_thread`: integrate the hunting orbits' amplitudes on a second thread beside
       the run (see `continue_cycles`): "auto" where a second CPU is there, `True` or `False`.
     - `progress`: progress bars.
@@ -263,6 +268,7 @@ def critical_speeds(
                          ds_max=float(cycle_ds_max),
                          fold_locator=fold_locator, jacobian_flow=jacobian_flow,
                          jacobian_sparsity=jacobian_sparsity, frozen_grid=frozen_grid,
+                         variational_scheme=variational_scheme,
                          amplitude_thread=amplitude_thread, locate=locate,
                          progress=progress, callback=callback)
     t_cyc = time.perf_counter() - t0

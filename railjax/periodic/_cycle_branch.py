@@ -51,7 +51,7 @@ from ._collocation import Collocation, CollocationProblem, collocation_guess, ra
 from ._cycle import Cycle
 from ._flow import Flow
 from ._section import PoincareSection
-from ._sensitivity import JacobianSparsity, sparsity_for
+from ._sensitivity import VARIATIONAL_SCHEMES, JacobianSparsity, sparsity_for
 from ._shooting import (
     AMPLITUDE_MAX_STEPS,
     CycleProblem,
@@ -1000,6 +1000,7 @@ def continue_cycles(
     jacobian_flow="auto",
     jacobian_sparsity="auto",
     frozen_grid="auto",
+    variational_scheme="auto",
     amplitude_thread="auto",
     method="shooting",
     callback=None,
@@ -1083,6 +1084,14 @@ def continue_cycles(
       on the residual on that coarse grid first (`Chord(coarse=True)`: half the cost of a
       fine residual there) and corrects to the fine one in one or two iterations, the
       points keeping `flow`'s accuracy.
+    - `variational_scheme`: how the coloured variational Jacobians integrate the
+      sensitivity on the frozen grid (`CycleProblem.variational_scheme`): "stages" (the
+      Jacobian flow's method at every stage: the exact derivative of the discrete flow
+      map), "rk4" (the classical RK4 with the field's Jacobian at the step ends and
+      midpoints: two linearisations a step instead of six with Tsit5) or "auto" (default:
+      "rk4" on a frozen grid). On coach-3d's strided grid "rk4" makes a Jacobian 2.3-2.7x
+      cheaper, its leading multipliers as accurate clear of the flanges (5e-6 relative)
+      and 3x more accurate in flange contact (benchmarks/README.md, "v25").
     - `amplitude_thread`: integrate the amplitude of each accepted orbit (the `amplitude` of
       the branch, one period of the orbit) on a second thread while the run goes on
       (`True`), or in the run's step (`False`); "auto" (default): `True` where the process
@@ -1142,6 +1151,11 @@ def continue_cycles(
     if not isinstance(frozen_grid, bool):
         raise ValueError(f'frozen_grid must be True, False or "auto", got {frozen_grid!r}')
     stride = jacobian_stride_for(flow, jacobian_flow) if frozen_grid else None
+    if variational_scheme == "auto":
+        variational_scheme = "rk4" if frozen_grid else "stages"
+    if variational_scheme not in VARIATIONAL_SCHEMES:
+        raise ValueError(f'variational_scheme must be "auto" or one of {VARIATIONAL_SCHEMES}, '
+                         f"got {variational_scheme!r}")
     sparsity_cache = []
 
     def sparsity(s0, p0):
@@ -1185,7 +1199,8 @@ def continue_cycles(
             problem = CycleProblem(f, par, StableLens(where), sec, flow,
                                    jacobian_flow=jacobian_flow,
                                    jacobian_sparsity=sparsity(s0, p0),
-                                   frozen_grid=frozen_grid, jacobian_stride=stride)
+                                   frozen_grid=frozen_grid, jacobian_stride=stride,
+                                   variational_scheme=variational_scheme)
         else:
             problem = CollocationProblem(f, par, StableLens(where), sec, n_states, scheme)
             u_coll, tangent = _collocation_start(f, start, par, where, scheme, s0, t0, q,

@@ -243,6 +243,9 @@ def _y_norm(error):
     return optx.rms_norm(error[0])
 
 
+VARIATIONAL_SCHEMES = ("stages", "rk4")
+
+
 def variational_flow(
     flow: Flow,
     f: VectorField,
@@ -252,6 +255,7 @@ def variational_flow(
     t1,
     sparsity: JacobianSparsity,
     grid: Array | None = None,
+    scheme: str = "stages",
 ):
     """`(y(t1), dy(t1)/dy0, dy(t1)/dp)` by the variational equations with coloured Jacobians.
 
@@ -261,11 +265,33 @@ def variational_flow(
     With `grid` (fractions of `t1`, as `Flow.step_grid` returns them) the steps are
     `t1 * grid` instead of `flow`'s adaptive ones. Returns all-NaN arrays if the
     integration failed, as `Flow.flow` does.
+
+    `scheme` says how the sensitivity is integrated:
+
+    - "stages" (default): by `flow`'s own method at every stage of every step, `y` and
+      `Phi` together: the exact derivative of the discrete flow map (the method commutes
+      with linearisation), `num_colors + 1` linearisations of the field per stage.
+    - "rk4" (needs `grid`): `y` by `flow`'s method on the grid, `Phi` by the classical
+      fourth-order Runge-Kutta method on the same steps, with the field's Jacobian at the
+      step ends and at the midpoint (`y` there from the method's dense output): two
+      linearisations a step instead of six (Tsit5), four products `J Phi` instead of six,
+      four stages of arithmetic on the `(n, n + 1)` sensitivity instead of seven. Its
+      error is `O(h^4)`, not the discrete map's derivative: on coach-3d's hunting orbit
+      on the corrector's strided grid 2.3-2.7x faster, with the leading multipliers as
+      accurate as "stages" clear of the flanges (5e-6 relative at 70 m/s) and 3x more so
+      in flange contact (3e-4 against 1e-3 at 150 m/s), where "stages" differentiates the
+      contact's kinks (benchmarks/README.md, "v25").
     """
     n = y0.shape[0]
     if sparsity.n != n:
         raise ValueError(f"the sparsity pattern is {sparsity.n} x {sparsity.n} but the state "
                          f"has {n} components")
+    if scheme not in VARIATIONAL_SCHEMES:
+        raise ValueError(f"scheme must be one of {VARIATIONAL_SCHEMES}, got {scheme!r}")
+    if scheme == "rk4":
+        if grid is None:
+            raise ValueError('scheme="rk4" integrates on a given step grid: pass grid')
+        return _variational_rk4(flow, f, y0, params, where, t1, sparsity, grid)
     seeds = jnp.asarray(sparsity.seeds(), dtype=y0.dtype)
     k = seeds.shape[0]
     p0 = where(params)
@@ -308,6 +334,68 @@ def variational_flow(
         ok = ok & jnp.all(jnp.isfinite(grid))
     y1 = jnp.where(ok, sol.ys[0][-1], jnp.nan)
     phi = jnp.where(ok, sol.ys[1][-1], jnp.nan)
+    return y1, phi[:, :n], phi[:, n]
+
+
+def _coloured_linearisations(f, params, where, sparsity, dtype):
+    """`(t, y) -> (J @ seeds().T, df/dp)` at `y`: the field's compressed Jacobian `(n, k)`
+    and its derivative in the parameter `(n,)`, from `k + 1` linearisations in one `vmap`."""
+    n = sparsity.n
+    seeds = jnp.asarray(sparsity.seeds(), dtype=dtype)
+    k = seeds.shape[0]
+    dys = jnp.concatenate([seeds, jnp.zeros((1, n), dtype)])
+    dps = jnp.concatenate([jnp.zeros((k,), dtype), jnp.ones((1,), dtype)])
+    p0 = where(params)
+
+    def lins(t, y):
+        def g(z, q):
+            return f(t, z, eqx.tree_at(where, params, q))
+
+        _, lin = jax.vmap(lambda dy, dp: jax.jvp(g, (y, p0), (dy, dp)), out_axes=(None, 0))(
+            dys, dps)
+        return lin[:k].T, lin[k]
+
+    return lins
+
+
+def _variational_rk4(flow, f, y0, params, where, t1, sparsity, grid):
+    """`variational_flow(scheme="rk4")`: `y` by `flow.solver` on `t1 * grid`, `Phi` by the
+    classical RK4 on the same steps with `J` at the step ends and the dense output's
+    midpoint. `J` at a step's end is the next step's start: two linearisations a step."""
+    n = y0.shape[0]
+    dtype = y0.dtype
+    solver = flow.solver
+    term = dfx.ODETerm(f)
+    t1 = jnp.asarray(t1, dtype=dtype)
+    times = t1 * grid
+    steps = jnp.sum(grid < 1.0)  # `times[steps]` is `t1`; the entries after it repeat it
+    lins = _coloured_linearisations(f, params, where, sparsity, dtype)
+
+    def rate(jac, dfdp, phi):
+        return sparsity.matmul(jac, phi).at[:, n].add(dfdp)
+
+    def step(i, carry):
+        y, phi, jac, dfdp, state = carry
+        ta, tb = times[i], times[i + 1]
+        h = tb - ta
+        y1, _, dense, state, _ = solver.step(term, ta, tb, y, params, state, False)
+        y_mid = solver.interpolation_cls(t0=ta, t1=tb, **dense).evaluate(ta + 0.5 * h)
+        jac_mid, dfdp_mid = lins(ta + 0.5 * h, y_mid)
+        jac1, dfdp1 = lins(tb, y1)
+        k1 = rate(jac, dfdp, phi)
+        k2 = rate(jac_mid, dfdp_mid, phi + (0.5 * h) * k1)
+        k3 = rate(jac_mid, dfdp_mid, phi + (0.5 * h) * k2)
+        k4 = rate(jac1, dfdp1, phi + h * k3)
+        phi = phi + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        return y1, phi, jac1, dfdp1, state
+
+    jac0, dfdp0 = lins(times[0], y0)
+    state0 = solver.init(term, times[0], times[1], y0, params)
+    phi0 = jnp.eye(n, n + 1, dtype=dtype)
+    y1, phi, *_ = jax.lax.fori_loop(0, steps, step, (y0, phi0, jac0, dfdp0, state0))
+    ok = jnp.all(jnp.isfinite(grid)) & jnp.all(jnp.isfinite(y1)) & jnp.all(jnp.isfinite(phi))
+    y1 = jnp.where(ok, y1, jnp.nan)
+    phi = jnp.where(ok, phi, jnp.nan)
     return y1, phi[:, :n], phi[:, n]
 
 

@@ -13,7 +13,7 @@ from ..continuation._problem import AbstractContinuationProblem, set_param
 from ..stability._floquet import floquet_multipliers
 from ._flow import Flow
 from ._section import PoincareSection
-from ._sensitivity import JacobianSparsity, variational_flow
+from ._sensitivity import VARIATIONAL_SCHEMES, JacobianSparsity, variational_flow
 
 
 def shooting_residual(
@@ -150,6 +150,12 @@ class CycleProblem(AbstractContinuationProblem):
 
     - `frozen_grid`: integrate every residual of a corrector solve on one step sequence,
       the adaptive steps at the predicted point (`freeze`); see `continue_cycles`.
+    - `variational_scheme`: how the variational Jacobians integrate the sensitivity on a
+      step grid (a frozen one, or its strided Jacobian grid): "stages" (default: the
+      Jacobian flow's method at every stage, the exact derivative of the discrete flow
+      map) or "rk4" (the classical RK4 with the field's Jacobian at the step ends and
+      midpoints: a third of the linearisations, `O(h^4)`; see `variational_flow`).
+      Without a grid (an adaptive Jacobian flow) the Jacobians take "stages".
     - `jacobian_stride`: with a frozen grid and the variational Jacobians, integrate the
       Jacobians on that grid with every `jacobian_stride`-th step end kept (a float: the
       step ends at `round(k * jacobian_stride)`) instead of adaptively in `jacobian_flow`
@@ -179,11 +185,17 @@ class CycleProblem(AbstractContinuationProblem):
     jacobian_sparsity: JacobianSparsity | None = eqx.field(default=None, static=True)
     frozen_grid: bool = eqx.field(default=False, static=True)
     jacobian_stride: float | None = eqx.field(default=None, static=True)
+    variational_scheme: str = eqx.field(default="stages", static=True)
     grid: Array | None = None
     jacobian_grid: Array | None = None
     # Set by `coarse`: the residual's grid is the Jacobians' grid, so the variational solve
     # that gives the Jacobian integrates the residual too.
     on_jacobian_grid: bool = eqx.field(default=False, static=True)
+
+    def __check_init__(self):
+        if self.variational_scheme not in VARIATIONAL_SCHEMES:
+            raise ValueError(f"variational_scheme must be one of {VARIATIONAL_SCHEMES}, got "
+                             f"{self.variational_scheme!r}")
 
     def params_at(self, p) -> Params:
         return set_param(self.params, self.where, p)
@@ -230,8 +242,10 @@ class CycleProblem(AbstractContinuationProblem):
         n = s.shape[0]
         par = self.params_at(p)
         flow = self.flow if self.jacobian_flow is None else self.jacobian_flow
+        grid = self._jacobian_grid()
+        scheme = "stages" if grid is None else self.variational_scheme
         y_t, phi, dy_dp = variational_flow(flow, self.vector_field, s, par, self.where, period,
-                                           self.jacobian_sparsity, grid=self._jacobian_grid())
+                                           self.jacobian_sparsity, grid=grid, scheme=scheme)
         dy_dt = self.vector_field(period, y_t, par)
         dsec = jax.grad(self.section)(s)
         top = jnp.concatenate([phi - jnp.eye(n, dtype=phi.dtype), dy_dt[:, None],
