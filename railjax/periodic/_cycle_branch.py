@@ -1089,7 +1089,7 @@ def continue_cycles(
       Jacobian flow's method at every stage: the exact derivative of the discrete flow
       map), "rk4" (the classical RK4 with the field's Jacobian at the step ends and
       midpoints: two linearisations a step instead of six with Tsit5) or "auto" (default:
-      "rk4" on a frozen grid). On coach-3d's strided grid "rk4" makes a Jacobian 2.3-2.7x
+      "rk4" on a frozen grid). On coach-3d's strided grid "rk4" makes a Jacobian 2.3-2.6x
       cheaper, its leading multipliers as accurate clear of the flanges (5e-6 relative)
       and 3x more accurate in flange contact (benchmarks/README.md, "v25").
     - `amplitude_thread`: integrate the amplitude of each accepted orbit (the `amplitude` of

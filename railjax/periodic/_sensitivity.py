@@ -16,6 +16,11 @@ integrated by the same explicit Runge-Kutta method on the same steps as `y` (the
 controller looks at `y` only). For an explicit Runge-Kutta method this is exactly the
 derivative of the discrete flow map at frozen step sizes (the method commutes with
 linearisation), so its error is that of the primal flow, O(TOL), as for `jacfwd`.
+
+On a given step grid (a corrector's frozen one) `scheme="rk4"` integrates `Phi` instead
+by the classical fourth-order Runge-Kutta method on the same steps, with `J` at the step
+ends and midpoints only: two linearisations a step instead of six (Tsit5), at an
+`O(h^4)` error rather than the discrete map's exact derivative (`variational_flow`).
 """
 
 import warnings
@@ -277,7 +282,7 @@ def variational_flow(
       linearisations a step instead of six (Tsit5), four products `J Phi` instead of six,
       four stages of arithmetic on the `(n, n + 1)` sensitivity instead of seven. Its
       error is `O(h^4)`, not the discrete map's derivative: on coach-3d's hunting orbit
-      on the corrector's strided grid 2.3-2.7x faster, with the leading multipliers as
+      on the corrector's strided grid 2.3-2.6x faster, with the leading multipliers as
       accurate as "stages" clear of the flanges (5e-6 relative at 70 m/s) and 3x more so
       in flange contact (3e-4 against 1e-3 at 150 m/s), where "stages" differentiates the
       contact's kinks (benchmarks/README.md, "v25").
