@@ -6,7 +6,10 @@ O(TOL), where column-wise finite differences give O(sqrt(TOL)). Here `jax.jacfwd
 diffrax solve (ForwardMode adjoint) plays the role of the variational equations, and for the
 explicit solver the variational equations themselves are integrated too
 (`rj.periodic.variational_flow`, with the field's Jacobian from coloured linearisations: the
-path `continue_cycles` takes above 20 states), column "variational".
+path `continue_cycles` takes above 20 states), column "variational", and on the adaptive
+flow's own step grid with the sensitivity by RK4 (`scheme="rk4"`, the default of that path
+on a frozen grid from v25: `O(h^4)` in the flow's steps, about `TOL^(4/5)` for Tsit5),
+column "variational_rk4".
 
 Problem: the stable cycle of r' = r (mu + 2 r^2 - r^4), theta' = 1 + 0.1 r^2 at mu = -0.5, in
 Cartesian form. At s = (0, -r) (x = 0 crossed upwards) the exact monodromy is
@@ -81,12 +84,18 @@ def errors(solver_name, solver, tol, s, period, m_exact, params):
         "jacfwd": float(np.max(np.abs(m_ad - m_exact)) / scale),
         "finite_diff": float(np.max(np.abs(m_fd - m_exact)) / scale),
         "variational": None,
+        "variational_rk4": None,
     }
     if isinstance(solver, dfx.AbstractERK):  # the variational path needs an explicit method
         sp = rj.periodic.JacobianSparsity(np.ones((2, 2), dtype=bool))
         _, m_var, _ = jax.jit(lambda y: rj.periodic.variational_flow(
             flow, field, y, params, lambda q: q["mu"], period, sp))(s)
         row["variational"] = float(np.max(np.abs(np.asarray(m_var) - m_exact)) / scale)
+        grid = flow.step_grid(field, s, params, period)
+        _, m_rk4, _ = jax.jit(lambda y, g: rj.periodic.variational_flow(
+            flow, field, y, params, lambda q: q["mu"], period, sp, grid=g, scheme="rk4"))(
+            s, grid)
+        row["variational_rk4"] = float(np.max(np.abs(np.asarray(m_rk4) - m_exact)) / scale)
     return row
 
 
@@ -101,7 +110,8 @@ def main():
         for tol in TOLS:
             row = errors(name, solver, tol, s, period, m_exact, params)
             rows.append(row)
-            var = "" if row["variational"] is None else f"  variational {row['variational']:9.2e}"
+            var = "" if row["variational"] is None else (
+                f"  variational {row['variational']:9.2e}  rk4 {row['variational_rk4']:9.2e}")
             print(f"{name:22s} TOL={tol:7.0e}  jacfwd {row['jacfwd']:9.2e}  "
                   f"finite differences {row['finite_diff']:9.2e}{var}")
     print(f"total {time.perf_counter() - t0:.1f} s")
@@ -127,6 +137,8 @@ def main():
         if sub[0]["variational"] is not None:
             ax.loglog([r["tol"] for r in sub], [r["variational"] for r in sub], marker + ":",
                       label=f"variational equations ({name})")
+            ax.loglog([r["tol"] for r in sub], [r["variational_rk4"] for r in sub],
+                      marker + "-.", label=f"variational, RK4 on its grid ({name})")
     ax.loglog(tol, tol, "k:", lw=1, label="O(TOL)")
     ax.loglog(tol, np.sqrt(tol), "k-.", lw=1, label="O(sqrt TOL)")
     ax.set_xlabel("integration tolerance TOL (rtol = atol)")

@@ -17,6 +17,7 @@ Jacobian on the adaptive grid of an rtol-1e-12 flow, and of the four leading Flo
 moduli.
 
     python benchmarks/variational_scheme.py [--model coach-3d] [--speeds 70 150]
+        [--rk4-strides 1.6 2.0]   # rk4 also on every 1.6th / 2nd step
 
 -> `results/variational_scheme_<model>.json`.
 """
@@ -55,6 +56,8 @@ def main():
     ap.add_argument("--model", default="coach-3d")
     ap.add_argument("--speeds", type=float, nargs="+", default=[70.0, 150.0])
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--rk4-strides", type=float, nargs="*", default=[1.6, 2.0],
+                    help="more strides of the fine grid for the rk4 scheme")
     args = ap.parse_args()
     load0 = os.getloadavg()
     rows = []
@@ -65,6 +68,7 @@ def main():
         s, period = u[:-1], u[-1]
         grid = jax.jit(lambda u, p: pr.freeze(u, p).grid)(u, p)
         grids = {"fine": grid, "strided": coarser_grid(grid, case.stride)}
+        grids.update({f"every{r:g}": coarser_grid(grid, r) for r in args.rk4_strides})
         ref_flow = rj.Flow(dfx.Tsit5(), rtol=1e-12, atol=1e-14)
         ref_grid = jax.jit(lambda s, par, t: ref_flow.step_grid(case.f, s, par, t))(
             s, par, period)
@@ -76,7 +80,8 @@ def main():
         fns = {scheme: jax.jit(lambda s, par, t, g, scheme=scheme: variational_flow(
             case.jflow, case.f, s, par, pr.where, t, case.sparsity, grid=g, scheme=scheme))
             for scheme in ("stages", "rk4")}
-        times = {(sc, gn): [] for sc in fns for gn in grids}
+        times = {(sc, gn): [] for sc in fns for gn in grids
+                 if sc == "rk4" or not gn.startswith("every")}
         outs = {}
         for (sc, gn) in times:
             outs[sc, gn] = jax.block_until_ready(fns[sc](s, par, period, grids[gn]))
@@ -87,6 +92,8 @@ def main():
                 times[sc, gn].append(time.perf_counter() - t0)
         row = {"speed": speed, "fine_steps": int(jnp.sum(grid < 1.0)),
                "strided_steps": int(jnp.sum(grids["strided"] < 1.0)),
+               **{f"{gn}_steps": int(jnp.sum(g < 1.0)) for gn, g in grids.items()
+                  if gn.startswith("every")},
                "stride": case.stride, "reference_steps": int(jnp.sum(ref_grid < 1.0)),
                "leading_moduli_reference": mu_ref.tolist()}
         for (sc, gn), out in outs.items():

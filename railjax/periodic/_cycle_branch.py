@@ -357,6 +357,17 @@ def jacobian_stride_for(flow: Flow, jacobian_flow: Flow | None) -> float | None:
     return float(ratio ** (1.0 / order))
 
 
+def rk4_stride(stride: float) -> float:
+    """The Jacobians' stride for `variational_scheme="rk4"` where "stages" takes `stride`.
+
+    RK4 on the sensitivity is an order below Tsit5 and on the fine grid 4.6x less accurate
+    (coach-3d's hunting orbit at 70 m/s, benchmarks/variational_scheme.py): at Tsit5's
+    stride for 100x (2.5) its monodromy is 8.5e-5 off, against 1.2e-5 for "stages";
+    at `sqrt(stride)` (1.6) 1.7e-5. train-2 did not get through its branch point at
+    93.5 m/s with RK4 at 2.5 (benchmarks/README.md, "v25")."""
+    return float(np.sqrt(stride))
+
+
 def method_for(method):
     """The discretisation of `continue_cycles(method=...)`: `None` for single shooting
     ("shooting"), a `Collocation` for "collocation" (its defaults) or as given."""
@@ -1156,6 +1167,8 @@ def continue_cycles(
     if variational_scheme not in VARIATIONAL_SCHEMES:
         raise ValueError(f'variational_scheme must be "auto" or one of {VARIATIONAL_SCHEMES}, '
                          f"got {variational_scheme!r}")
+    if stride is not None and variational_scheme == "rk4":
+        stride = rk4_stride(stride)
     sparsity_cache = []
 
     def sparsity(s0, p0):
