@@ -260,7 +260,7 @@ def test_detect_sparsity_refuses_a_pattern_that_the_check_states_break():
     assert detect_sparsity(f, {}, below, check_states=above) is None
 
 
-@pytest.mark.parametrize("scheme", ["auto", "stages"])
+@pytest.mark.parametrize("scheme", ["stages", "rk4"])
 def test_continue_cycles_auto_takes_the_coloured_jacobians(scheme):
     # 22 states, the planar subcritical problem driving 20 more: the fold of cycles is the
     # exact mu = -1 of the planar problem (the driven states do not feed back).
@@ -286,13 +286,13 @@ def test_continue_cycles_auto_takes_the_coloured_jacobians(scheme):
                                     np.exp(-rates * period)]))
     got = np.sort(np.abs(np.asarray(cb.multipliers[k])))
     if scheme == "stages":
-        # The exact derivative of the strided grid's Tsit5 map: rtol 1e-8 accurate.
+        # The exact derivative of the strided grid's Tsit5 map (4e-9 off here).
         np.testing.assert_allclose(got, exact, rtol=1e-6, atol=1e-12)
     else:
-        # "auto" on a frozen grid is RK4 on the sensitivity, O(h^4) on the grid of the
-        # 1e-8 flow: 1e-6 relative for the leading multipliers (6e-8 for the trivial one,
-        # against 4e-9 with "stages"), the strongly damped ones 5e-5 relative, 2e-10 in
-        # absolute value (what stability depends on is the distance from |mu| = 1).
+        # RK4 on the sensitivity, O(h^4), on the frozen grid's every 2.5th step: 1e-6
+        # relative for the leading multipliers (6e-8 for the trivial one, against 4e-9
+        # with "stages"); the strongly damped ones 5e-5 relative but 2e-10 in absolute
+        # value, which is what stability depends on (the distance from |mu| = 1).
         np.testing.assert_allclose(got[-4:], exact[-4:], rtol=2e-6, atol=0)
         np.testing.assert_allclose(got[:-4], exact[:-4], rtol=0, atol=1e-9)
 
@@ -305,6 +305,9 @@ def test_jacobian_sparsity_bad_input():
     with pytest.raises(ValueError, match="jacobian_sparsity"):
         rj.continue_cycles(forced_field, cycle, params, lambda q: q["mu"], p_span=(-1.2, -0.2),
                            max_steps=2, jacobian_sparsity="sparse")
+    with pytest.raises(ValueError, match="variational_scheme"):
+        rj.continue_cycles(forced_field, cycle, params, lambda q: q["mu"], p_span=(-1.2, -0.2),
+                           max_steps=2, variational_scheme="euler")
     with pytest.raises(ValueError, match="for 3 states"):
         rj.continue_cycles(forced_field, cycle, params, lambda q: q["mu"], p_span=(-1.2, -0.2),
                            max_steps=2, jacobian_sparsity=JacobianSparsity(np.eye(3, dtype=bool)))

@@ -138,7 +138,7 @@ def critical_speeds(
     jacobian_flow="auto",
     jacobian_sparsity="auto",
     frozen_grid="auto",
-    variational_scheme="auto",
+    variational_scheme="stages",
     amplitude_thread="auto",
     locate="lowest_fold",
     progress: bool = False,
@@ -199,9 +199,10 @@ def critical_speeds(
     - `frozen_grid`: freeze the flow's steps within each corrector solve of the hunting
       branch (see `continue_cycles`): "auto" above 20 states, `True` or `False`.
     - `variational_scheme`: how those Jacobians integrate the sensitivity on the frozen grid
-      (see `continue_cycles`): "auto" (RK4 with the field's Jacobian at step ends and
-      midpoints, a third of the linearisations), "rk4" or "stages" (the exact derivative of
-      the discrete flow map).
+      (see `continue_cycles`): "stages" (default: the exact derivative of the discrete
+      flow map) or "rk4" (RK4 with the field's Jacobian at step ends and midpoints, a
+      third of the linearisations: coach-3d's branch 238 s instead of 320 s warm, but
+      train-2's stalled at a fold next to its branch point).
     - `amplitude_thread`: integrate the hunting orbits' amplitudes on a second thread beside
       the run (see `continue_cycles`): "auto" where a second CPU is there, `True` or `False`.
     - `progress`: progress bars.

@@ -357,17 +357,6 @@ def jacobian_stride_for(flow: Flow, jacobian_flow: Flow | None) -> float | None:
     return float(ratio ** (1.0 / order))
 
 
-def rk4_stride(stride: float) -> float:
-    """The Jacobians' stride for `variational_scheme="rk4"` where "stages" takes `stride`.
-
-    RK4 on the sensitivity is an order below Tsit5 and on the fine grid 4.6x less accurate
-    (coach-3d's hunting orbit at 70 m/s, benchmarks/variational_scheme.py): at Tsit5's
-    stride for 100x (2.5) its monodromy is 8.5e-5 off, against 1.2e-5 for "stages";
-    at `sqrt(stride)` (1.6) 1.7e-5. train-2 did not get through its branch point at
-    93.5 m/s with RK4 at 2.5 (benchmarks/README.md, "v25")."""
-    return float(np.sqrt(stride))
-
-
 def method_for(method):
     """The discretisation of `continue_cycles(method=...)`: `None` for single shooting
     ("shooting"), a `Collocation` for "collocation" (its defaults) or as given."""
@@ -1011,7 +1000,7 @@ def continue_cycles(
     jacobian_flow="auto",
     jacobian_sparsity="auto",
     frozen_grid="auto",
-    variational_scheme="auto",
+    variational_scheme="stages",
     amplitude_thread="auto",
     method="shooting",
     callback=None,
@@ -1096,13 +1085,14 @@ def continue_cycles(
       fine residual there) and corrects to the fine one in one or two iterations, the
       points keeping `flow`'s accuracy.
     - `variational_scheme`: how the coloured variational Jacobians integrate the
-      sensitivity on the frozen grid (`CycleProblem.variational_scheme`): "stages" (the
-      Jacobian flow's method at every stage: the exact derivative of the discrete flow
-      map), "rk4" (the classical RK4 with the field's Jacobian at the step ends and
-      midpoints: two linearisations a step instead of six with Tsit5) or "auto" (default:
-      "rk4" on a frozen grid). On coach-3d's strided grid "rk4" makes a Jacobian 2.3-2.6x
-      cheaper, its leading multipliers as accurate clear of the flanges (5e-6 relative)
-      and 3x more accurate in flange contact (benchmarks/README.md, "v25").
+      sensitivity on the frozen grid (`CycleProblem.variational_scheme`): "stages"
+      (default: the Jacobian flow's method at every stage, the exact derivative of the
+      discrete flow map) or "rk4" (the classical RK4 with the field's Jacobian at the
+      step ends and midpoints: two linearisations a step instead of six with Tsit5). On
+      coach-3d's strided grid "rk4" makes a Jacobian 2.3-2.6x cheaper and its whole
+      branch 238 s instead of 320 s warm, with the same `v_nlin` to 6e-9 m/s; but its
+      monodromy is 7x less accurate on smooth orbits, and train-2's run stalled with it
+      at its fold at 94.46 m/s, next to its branch point (benchmarks/README.md, "v25").
     - `amplitude_thread`: integrate the amplitude of each accepted orbit (the `amplitude` of
       the branch, one period of the orbit) on a second thread while the run goes on
       (`True`), or in the run's step (`False`); "auto" (default): `True` where the process
@@ -1162,13 +1152,9 @@ def continue_cycles(
     if not isinstance(frozen_grid, bool):
         raise ValueError(f'frozen_grid must be True, False or "auto", got {frozen_grid!r}')
     stride = jacobian_stride_for(flow, jacobian_flow) if frozen_grid else None
-    if variational_scheme == "auto":
-        variational_scheme = "rk4" if frozen_grid else "stages"
     if variational_scheme not in VARIATIONAL_SCHEMES:
-        raise ValueError(f'variational_scheme must be "auto" or one of {VARIATIONAL_SCHEMES}, '
-                         f"got {variational_scheme!r}")
-    if stride is not None and variational_scheme == "rk4":
-        stride = rk4_stride(stride)
+        raise ValueError(f"variational_scheme must be one of {VARIATIONAL_SCHEMES}, got "
+                         f"{variational_scheme!r}")
     sparsity_cache = []
 
     def sparsity(s0, p0):
