@@ -8,8 +8,8 @@ every 2.5th step (the corrector's coarse Jacobian, `jacobian_stride`):
 - `stages`: the Jacobian flow's Tsit5 at every stage (the exact derivative of the
   discrete flow map; railjax before v25);
 - `rk4`: Tsit5 for `y`, the classical RK4 for `Phi` with the field's Jacobian at the step
-  ends and the dense output's midpoint (`variational_flow(scheme="rk4")`, the default
-  on a frozen grid from v25).
+  ends and the dense output's midpoint (`variational_flow(scheme="rk4")`, the
+  `variational_scheme="rk4"` option of v25).
 
 For each: the median time of `--repeats` warm calls (variants alternated), the relative
 error of the monodromy entries and of the parameter column against the "stages"

@@ -744,18 +744,31 @@ def _changes_sign(a, b) -> bool:
     return bool(np.isfinite(a) and np.isfinite(b) and a * b < 0)
 
 
-def _locate_which(locate, tau_p, p, k):
+def _locate_which(locate, tau_p, p, k, hidden=None):
     """The brackets `(i, kind)` to locate: every detected one for `locate="all"`, those of
-    the kinds in a tuple, or for "lowest_fold" the fold bracket of lowest `p` only."""
+    the kinds in a tuple, or for "lowest_fold" the fold bracket of lowest `p` only. The
+    folds of a hidden pair (`hidden`, from `_hidden_fold_pairs`) are `(i, "fold", j)`, `j`
+    0 or 1 along the branch; for "lowest_fold", the lower of a pair whose estimate lies
+    below the lowest bracket's ends is located too (the estimates are a cubic's, the
+    brackets' ends bound their folds from one side only)."""
+    hidden = {} if hidden is None else hidden
+    pairs = {(i, "fold", j) for i in hidden for j in (0, 1)}
     if locate == "all":
         return None
     if locate == "lowest_fold":
         folds = [i for i in range(k - 1) if _changes_sign(tau_p[i], tau_p[i + 1])]
-        if not folds:
-            return set()
-        i = min(folds, key=lambda j: min(p[j], p[j + 1]))
-        return {(i, "fold")}
-    return {(i, kind) for i in range(k - 1) for kind in locate}
+        out, below = set(), np.inf
+        if folds:
+            i = min(folds, key=lambda j: min(p[j], p[j + 1]))
+            out.add((i, "fold"))
+            below = min(p[i], p[i + 1])
+        for i, (_, zs, _, _) in hidden.items():
+            j = int(np.argmin([z[-1] for z in zs]))
+            if zs[j][-1] < below:
+                out.add((i, "fold", j))
+        return out
+    wanted = {(i, kind) for i in range(k - 1) for kind in locate}
+    return wanted | (pairs if "fold" in locate else set())
 
 
 def _finalize(problem: CycleProblem | CollocationProblem, alg: PALC, raw: RawBranch, events,
@@ -769,7 +782,8 @@ def _finalize(problem: CycleProblem | CollocationProblem, alg: PALC, raw: RawBra
     tau_p = np.asarray(raw.tests[:k, 0])
     det = np.asarray(raw.tests[:k, 1])
     fold_locator = fold_locator_for("auto" if fold_locator is None else fold_locator, n)
-    wanted = _locate_which(locate, tau_p, np.asarray(raw.p[:k]), k)
+    hidden = _hidden_fold_pairs(raw, alg, k) if "fold" in events else {}
+    wanted = _locate_which(locate, tau_p, np.asarray(raw.p[:k]), k, hidden)
     tests = {
         "fold": lambda j: tau_p[j],
         "branch_point": lambda j: det[j],
@@ -788,12 +802,21 @@ def _finalize(problem: CycleProblem | CollocationProblem, alg: PALC, raw: RawBra
                              fold_locator)
             LOCATE_TIMES.append((kind, i, None if sp is None else sp.p,
                                  None if sp is None else sp.converged, time.perf_counter() - t0))
-            # A branch that doubles back over itself meets the same point again: keep one.
-            if sp is not None and not any(
-                    o.kind == sp.kind and abs(o.p - sp.p) <= 1e-7 * (1 + abs(sp.p))
-                    and np.allclose(o.y0, sp.y0, atol=1e-6) for o in special):
-                special.append(sp)
+            _add_new(special, sp)
+        if i in hidden:
+            which = {j for j in (0, 1) if wanted is None or (i, "fold", j) in wanted}
+            for sp in _locate_hidden_pair(problem, alg, raw, i, hidden[i], which,
+                                          locate_newton, n, p_span, max_steps, fold_locator):
+                _add_new(special, sp)
     return n_unst, tuple(special)
+
+
+def _add_new(special, sp):
+    # A branch that doubles back over itself meets the same point again: keep one.
+    if sp is not None and not any(
+            o.kind == sp.kind and abs(o.p - sp.p) <= 1e-7 * (1 + abs(sp.p))
+            and np.allclose(o.y0, sp.y0, atol=1e-6) for o in special):
+        special.append(sp)
 
 
 _locate_fold_jit = kernel(locate_fold, name="locate_fold_cycles")
@@ -855,17 +878,153 @@ def _extended(problem, alg, kind, za, zb, ta, tb, newton, p_span, max_steps):
 def _refine_bracket(problem, alg, raw, i, col, p_span, max_steps, substeps=8):
     """Re-walk the branch from point `i` with `substeps`-times shorter steps until the test
     function `col` changes sign; returns the new, tighter bracket (or None)."""
+    brackets = _walk_brackets(problem, alg, raw, i, col, p_span, max_steps,
+                              raw.ds[i] / substeps, 6 * substeps)
+    return brackets[0] if brackets else None
+
+
+def _walk_brackets(problem, alg, raw, i, col, p_span, max_steps, ds, budget, count=1,
+                   reach=np.inf):
+    """Walk the branch from point `i` in steps of `ds` (held: the run's step rule would
+    lengthen them) until the test function `col` has changed sign `count` times, `budget`
+    steps were taken or the walk has gone `reach` (weighted chord length) from the point.
+    Returns the brackets `((u, p, tau), (u, p, tau), g_a, g_b)` found, in order."""
     state = _evaluate(problem, alg, raw.u[i], raw.p[i], raw.tau[i], p_span, max_steps)
-    state = eqx.tree_at(lambda s: s.ds, state, jnp.asarray(np.float64(raw.ds[i] / substeps)))
-    for _ in range(6 * substeps):
+    if not bool(state.accepted):
+        return []
+    m = np.shape(raw.u[i])[0]
+    w = _weights(alg, m)
+    z0 = np.concatenate([np.asarray(raw.u[i]), np.asarray(raw.p[i]).reshape(1)])
+    ds = jnp.asarray(np.float64(ds))
+    brackets = []
+    for _ in range(budget):
         prev = state
+        if bool(state.accepted):
+            state = eqx.tree_at(lambda s: s.ds, state, ds)  # else the halved step
         state = _step(problem, alg, state, p_span, max_steps)
+        if bool(state.done) and not bool(state.accepted):
+            break
         if not bool(state.accepted):
             continue
         if float(prev.tests[col]) * float(state.tests[col]) < 0:
-            return ((prev.u, prev.p, prev.tau), (state.u, state.p, state.tau),
-                    float(prev.tests[col]), float(state.tests[col]))
-    return None
+            brackets.append(((prev.u, prev.p, prev.tau), (state.u, state.p, state.tau),
+                             float(prev.tests[col]), float(state.tests[col])))
+            if len(brackets) == count:
+                break
+        z = np.concatenate([np.asarray(state.u), np.asarray(state.p).reshape(1)])
+        if np.sqrt(np.sum(w * (z - z0) ** 2)) > reach or bool(state.done):
+            break
+    return brackets
+
+
+def _hidden_fold_pairs(raw, alg, k):
+    """The steps `i -> i + 1` that may have passed two folds unseen (the tangent's `p`
+    component has one sign at both ends): the cubic Hermite interpolant of the branch
+    (through both points, with their tangents, over the weighted chord length `h`) turns
+    twice in `p` inside the step. The pair is certain where `p` moved against both
+    tangents (the branch between them must have turned twice: coach's hunting branch
+    stepped over a pair of folds 0.2 m/s apart at 153.5 m/s), suspected otherwise (a dip
+    that came back within the step; only a walk through it tells).
+
+    Returns `{i: (s, z, h, certain)}`: `s` the two arclengths along the step at which the
+    interpolant turns, `z` its points `(u, p)` there (the folds' estimates)."""
+    out = {}
+    if k < 2:
+        return out
+    m = raw.u.shape[1]
+    w = _weights(alg, m)
+    for i in range(k - 1):
+        za = np.concatenate([np.asarray(raw.u[i]), np.asarray(raw.p[i]).reshape(1)])
+        zb = np.concatenate([np.asarray(raw.u[i + 1]), np.asarray(raw.p[i + 1]).reshape(1)])
+        ta, tb = np.asarray(raw.tau[i], dtype=float), np.asarray(raw.tau[i + 1], dtype=float)
+        m0, m1, dp = ta[m], tb[m], zb[m] - za[m]
+        if not (np.all(np.isfinite(za)) and np.all(np.isfinite(zb)) and np.isfinite(m0)
+                and np.isfinite(m1) and m0 * m1 > 0):
+            continue
+        h = float(np.sqrt(np.sum(w * (zb - za) ** 2)))
+        if not h > 0:
+            continue
+        # The Hermite cubic z(s) = za + ta s + c2 s^2 + c3 s^3 on [0, h]: in p its slope is
+        # m0 at 0, m1 at h and dp / h on average (against both: it vanishes twice inside).
+        c2 = (3 * (zb - za) / h - 2 * ta - tb) / h
+        c3 = (ta + tb - 2 * (zb - za) / h) / h**2
+        roots = np.roots([3 * c3[m], 2 * c2[m], m0])
+        roots = np.sort(np.real(roots[np.abs(np.imag(roots)) <= 1e-12 * h]))
+        roots = roots[(roots > 0) & (roots < h)]
+        if roots.size != 2 or not roots[1] - roots[0] > 1e-9 * h:
+            continue
+        certain = bool(dp * m0 < 0 and abs(dp) > 1e-12 * (1 + abs(za[m])))
+        out[i] = (roots, [za + ta * r + c2 * r**2 + c3 * r**3 for r in roots], h, certain)
+    return out
+
+
+def _hidden_fold(problem, raw, i, z, precision, result):
+    """A fold of a hidden pair from its estimate `z = (u, p)`, not located."""
+    y0, period = problem.cycle_point(z[:-1])
+    mult = _critical_multiplier(np.asarray(raw.observed["multipliers"][i + 1]))
+    return CycleSpecialPoint("fold", float(z[-1]), np.asarray(y0), float(period), i, mult,
+                             False, float(precision), result=result)
+
+
+def _bracket_point(bracket):
+    """`(u, p)` interpolated linearly in the test function between a bracket's ends."""
+    (ua, pa, _), (ub, pb, _), ga, gb = bracket
+    t = ga / (ga - gb)
+    za = np.concatenate([np.asarray(ua), np.asarray(pa).reshape(1)])
+    zb = np.concatenate([np.asarray(ub), np.asarray(pb).reshape(1)])
+    return za + t * (zb - za)
+
+
+def _locate_hidden_pair(problem, alg, raw, i, pair, which, newton, n, p_span, max_steps,
+                        fold_locator):
+    """The two folds of a hidden pair (`_hidden_fold_pairs`) in the step after point `i`:
+    those in `which` (0, 1: in their order along the branch) located from the brackets of
+    a walk through the step in shorter steps (a third of the folds' estimated distance, at
+    most an eighth of the step); the others, of a certain pair, reported at their
+    estimates (`RESULTS.not_requested`). A suspected pair that the walk does not confirm
+    (or that is not walked) is no pair."""
+    roots, zs, h, certain = pair
+    spread = max(abs(float(z[-1]) - float(raw.p[i])) for z in zs)
+    brackets = []
+    if which:
+        ds = min(h / 8, (roots[1] - roots[0]) / 3) * np.sign(float(raw.ds[i]) or 1.0)
+        brackets = _walk_brackets(problem, alg, raw, i, 0, p_span, max_steps, ds,
+                                  budget=int(np.ceil(2 * h / abs(ds))) + 8, count=2,
+                                  reach=2 * h)
+        if len(brackets) != 2 and not certain:
+            return []
+    elif not certain:
+        return []
+    if len(brackets) == 2:  # the walk's brackets estimate better than the cubic
+        zs = [_bracket_point(b) for b in brackets]
+    out = []
+    for j, z in enumerate(zs):
+        if j not in which:
+            out.append(_hidden_fold(problem, raw, i, z, spread, RESULTS.not_requested))
+            continue
+        sp = None
+        if len(brackets) == 2:
+            t0 = time.perf_counter()
+            sp = _locate_one(problem, alg, raw, i, "fold", newton, n, p_span, max_steps,
+                             fold_locator, bracket=brackets[j])
+            LOCATE_TIMES.append(("fold", i, None if sp is None else sp.p,
+                                 None if sp is None else sp.converged,
+                                 time.perf_counter() - t0))
+        out.append(sp if sp is not None
+                   else _hidden_fold(problem, raw, i, z, spread, RESULTS.not_located))
+    return out
+
+
+def _inside(kind, p, bracket) -> bool:
+    """A fold located from `bracket` (`((u, p, tau), (u, p, tau), g_a, g_b)`, `g` the
+    tangent's `p` component) is the one it brackets: the branch turns there, so a fold
+    where `g` goes from - to + is a minimum of `p`, below both ends (to the corrector's
+    precision), one from + to - a maximum. A branch point is not checked."""
+    if kind != "fold":
+        return True
+    pa, pb, ga = float(bracket[0][1]), float(bracket[1][1]), float(bracket[2])
+    tol = 1e-8 * (1.0 + abs(p))
+    return p <= min(pa, pb) + tol if ga < 0 else p >= max(pa, pb) - tol
 
 
 def _critical_multiplier(mult):
@@ -874,14 +1033,17 @@ def _critical_multiplier(mult):
 
 
 def _locate_fold_secant(problem, alg, raw, i, n, p_span, max_steps, strategy,
-                        kind="fold"):
+                        kind="fold", bracket=None):
     col = 0 if kind == "fold" else 1
-    za = (raw.u[i], raw.p[i], raw.tau[i])
-    zb = (raw.u[i + 1], raw.p[i + 1], raw.tau[i + 1])
-    st, ok, precision, _ = _fold_secant(problem, alg, za, zb, raw.tests[i, col],
-                                        raw.tests[i + 1, col], p_span, max_steps, strategy,
+    if bracket is None:
+        bracket = ((raw.u[i], raw.p[i], raw.tau[i]), (raw.u[i + 1], raw.p[i + 1], raw.tau[i + 1]),
+                   raw.tests[i, col], raw.tests[i + 1, col])
+        refine = True
+    else:  # from a walk already: no second one
+        refine = False
+    st, ok, precision, _ = _fold_secant(problem, alg, *bracket, p_span, max_steps, strategy,
                                         col)
-    if not ok:
+    if not ok and refine:
         # A correction failed or did not settle (a sharp turn, e.g. at flange contact): walk
         # the bracket again with shorter steps and iterate from the tighter one.
         bracket = _refine_bracket(problem, alg, raw, i, col, p_span, max_steps)
@@ -936,33 +1098,40 @@ def _locate_multiplier_secant(problem, alg, raw, i, kind, test, n, p_span, max_s
 
 
 def _locate_one(problem, alg, raw, i, kind, newton, n, p_span, max_steps,
-                fold_locator=FoldNewton()):
+                fold_locator=FoldNewton(), bracket=None):
+    """The special point `kind` detected between branch points `i` and `i + 1`, or (a fold
+    or branch point) in `bracket` (`((u, p, tau), (u, p, tau), g_a, g_b)`, from a walk)."""
     if kind in ("fold", "branch_point") and isinstance(fold_locator, FoldSecant):
         # A branch point too: Moore's system needs second derivatives as the fold system does.
         return _locate_fold_secant(problem, alg, raw, i, n, p_span, max_steps, fold_locator,
-                                   kind)
+                                   kind, bracket=bracket)
     if kind in ("fold", "branch_point"):
         col = 0 if kind == "fold" else 1
-        loc = _extended(problem, alg, kind, (raw.u[i], raw.p[i], raw.tau[i]),
-                        (raw.u[i + 1], raw.p[i + 1], raw.tau[i + 1]),
-                        float(raw.tests[i, col]), float(raw.tests[i + 1, col]), newton,
-                        p_span, max_steps)
-        if not bool(loc.converged):
-            # The bracket was too wide for Newton (a sharp turn, e.g. at flange contact):
+        walked = bracket is not None
+        if not walked:
+            bracket = ((raw.u[i], raw.p[i], raw.tau[i]),
+                       (raw.u[i + 1], raw.p[i + 1], raw.tau[i + 1]),
+                       float(raw.tests[i, col]), float(raw.tests[i + 1, col]))
+        loc = _extended(problem, alg, kind, *bracket, newton, p_span, max_steps)
+        ok = bool(loc.converged) and _inside(kind, float(loc.p), bracket)
+        if not ok and not walked:
+            # The bracket was too wide for Newton (a sharp turn, e.g. at flange contact), or
+            # Newton went to another fold (the wiggle's second, tests/test_hidden_folds.py):
             # walk it again with shorter steps and locate from the tighter bracket.
-            bracket = _refine_bracket(problem, alg, raw, i, col, p_span, max_steps)
-            if bracket is not None:
+            tighter = _refine_bracket(problem, alg, raw, i, col, p_span, max_steps)
+            if tighter is not None:
+                bracket = tighter
                 loc = _extended(problem, alg, kind, *bracket, newton, p_span, max_steps)
+                ok = bool(loc.converged) and _inside(kind, float(loc.p), bracket)
         u = np.asarray(loc.u)
-        tau = raw.tau[i] + raw.tau[i + 1]
+        tau = np.asarray(bracket[0][2]) + np.asarray(bracket[1][2])
         at = _evaluate(problem, alg, loc.u, loc.p, tau, p_span, max_steps)
         mult = np.asarray(at.observed["multipliers"]) if bool(at.accepted) else np.full(
             n, complex("nan"))
         crit = _critical_multiplier(mult)
         y0, period = problem.cycle_point(u)
         return CycleSpecialPoint(kind, float(loc.p), np.asarray(y0), float(period), i, crit,
-                                 bool(loc.converged), float(loc.precision),
-                                 np.asarray(loc.extra))
+                                 ok, float(loc.precision), np.asarray(loc.extra))
     test = _pd_test if kind == "period_doubling" else _ns_test
     if isinstance(fold_locator, FoldSecant):
         return _locate_multiplier_secant(problem, alg, raw, i, kind, test, n, p_span,
@@ -1048,6 +1217,13 @@ def continue_cycles(
       "lowest_fold" (only the fold of lowest `p`: a nonlinear critical speed, at the cost of
       one location). The others are reported bracketed, interpolated between the two branch
       points around them, with `result = RESULTS.not_requested` and `converged = False`.
+      A step that passed a pair of folds unseen (the tangent's `p` component of one sign
+      at both ends, while the step's cubic Hermite interpolant turns twice in `p`) is
+      walked again in shorter steps where one of the pair is to be located, and the pair
+      located from the walk's brackets; a pair that `p` moving against both tangents
+      proves is reported at its estimates otherwise. A located fold is checked to turn
+      the branch the way its bracket does (a minimum below both ends, a maximum above),
+      else its bracket is walked again (`tests/test_hidden_folds.py`).
     - `fold_locator`: how folds of cycles are located: "secant" (`FoldSecant`: a secant
       iteration on the tangent's parameter component along the branch, each iterate one
       corrector step of the run's compiled program; first derivatives only), "newton"
