@@ -51,10 +51,11 @@ def main():
     ap.add_argument("--jacobian-loosen", type=float, default=None,
                     help="experiment: Jacobian flow = the shooting flow with rtol and atol "
                          "times this factor (overrides --jacobian-flow)")
-    ap.add_argument("--variational-scheme", choices=["stages", "rk4"], default="stages",
+    ap.add_argument("--variational-scheme", choices=["stages", "rk4", "rk4x2"],
+                    default="stages",
                     help="critical_speeds' variational_scheme: the exact derivative of the "
-                         "discrete flow map (stages, its default) or RK4 on the sensitivity "
-                         "(rk4, v25)")
+                         "discrete flow map (stages, its default) or RK4 on the sensitivity, "
+                         "one or two steps in each grid step (rk4, v25; rk4x2, v26)")
     ap.add_argument("--cycle-ds-max", type=float, default=None,
                     help="critical_speeds' cycle_ds_max (default: its own, \"auto\")")
     ap.add_argument("--rtol", type=float, default=None,

@@ -9,7 +9,8 @@ every 2.5th step (the corrector's coarse Jacobian, `jacobian_stride`):
   discrete flow map; railjax before v25);
 - `rk4`: Tsit5 for `y`, the classical RK4 for `Phi` with the field's Jacobian at the step
   ends and the dense output's midpoint (`variational_flow(scheme="rk4")`, the
-  `variational_scheme="rk4"` option of v25).
+  `variational_scheme="rk4"` option of v25);
+- `rk4x2`: the same with every step cut in two RK4 steps (four linearisations a step).
 
 For each: the median time of `--repeats` warm calls (variants alternated), the relative
 error of the monodromy entries and of the parameter column against the "stages"
@@ -79,7 +80,7 @@ def main():
         mu_ref = leading(m_ref)
         fns = {scheme: jax.jit(lambda s, par, t, g, scheme=scheme: variational_flow(
             case.jflow, case.f, s, par, pr.where, t, case.sparsity, grid=g, scheme=scheme))
-            for scheme in ("stages", "rk4")}
+            for scheme in ("stages", "rk4", "rk4x2")}
         times = {(sc, gn): [] for sc in fns for gn in grids
                  if sc == "rk4" or not gn.startswith("every")}
         outs = {}

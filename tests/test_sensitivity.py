@@ -188,6 +188,19 @@ def test_variational_rk4_is_fourth_order_and_keeps_the_primal():
     ratios = errors[:-1] / errors[1:]
     assert np.all((ratios > 12) & (ratios < 20)), ratios
     assert errors[-1, 0] < 1e-7
+    # "rk4x2" halves each step: on a linear field (its Jacobian independent of y) its Phi
+    # is RK4's on the twice finer grid; dy/dp (the field's df/dp = A y at the dense
+    # output's states) as accurate as there; y still the flow's own on the given grid.
+    run2 = jax.jit(lambda y, g: variational_flow(flow, f, y, params, where, t1, sp, grid=g,
+                                                 scheme="rk4x2"))
+    coarse = jnp.concatenate([jnp.linspace(0.0, 1.0, 21), jnp.ones((108,))])
+    finer = jnp.concatenate([jnp.linspace(0.0, 1.0, 41), jnp.ones((88,))])
+    y2, phi2, dp2 = run2(y0, coarse)
+    _, phi1, _ = run(y0, finer)
+    np.testing.assert_allclose(phi2, phi1, rtol=0, atol=1e-13)
+    assert np.max(np.abs(np.asarray(dp2) - dp_exact)) < 2 * errors[1, 1]
+    np.testing.assert_allclose(y2, flow.flow_on_grid(f, y0, params, t1, coarse), rtol=0,
+                               atol=1e-13)
     # A failed grid gives NaN; the scheme needs a grid and a known name.
     assert np.all(np.isnan(run(y0, jnp.full((129,), jnp.nan))[1]))
     with pytest.raises(ValueError, match="grid"):
@@ -260,7 +273,7 @@ def test_detect_sparsity_refuses_a_pattern_that_the_check_states_break():
     assert detect_sparsity(f, {}, below, check_states=above) is None
 
 
-@pytest.mark.parametrize("scheme", ["stages", "rk4"])
+@pytest.mark.parametrize("scheme", ["stages", "rk4", "rk4x2"])
 def test_continue_cycles_auto_takes_the_coloured_jacobians(scheme):
     # 22 states, the planar subcritical problem driving 20 more: the fold of cycles is the
     # exact mu = -1 of the planar problem (the driven states do not feed back).
@@ -288,13 +301,17 @@ def test_continue_cycles_auto_takes_the_coloured_jacobians(scheme):
     if scheme == "stages":
         # The exact derivative of the strided grid's Tsit5 map (4e-9 off here).
         np.testing.assert_allclose(got, exact, rtol=1e-6, atol=1e-12)
-    else:
+    elif scheme == "rk4":
         # RK4 on the sensitivity, O(h^4), on the frozen grid's every 2.5th step: 1e-6
         # relative for the leading multipliers (6e-8 for the trivial one, against 4e-9
-        # with "stages"); the strongly damped ones 5e-5 relative but 2e-10 in absolute
+        # with "stages"); the strongly damped ones 7e-4 relative but 2e-10 in absolute
         # value, which is what stability depends on (the distance from |mu| = 1).
         np.testing.assert_allclose(got[-4:], exact[-4:], rtol=2e-6, atol=0)
         np.testing.assert_allclose(got[:-4], exact[:-4], rtol=0, atol=1e-9)
+    else:
+        # Two RK4 steps in each: 16x smaller truncation error (leading 6e-8, damped 1e-11).
+        np.testing.assert_allclose(got[-4:], exact[-4:], rtol=2e-7, atol=0)
+        np.testing.assert_allclose(got[:-4], exact[:-4], rtol=0, atol=1e-10)
 
 
 def test_jacobian_sparsity_bad_input():

@@ -200,9 +200,9 @@ def critical_speeds(
       branch (see `continue_cycles`): "auto" above 20 states, `True` or `False`.
     - `variational_scheme`: how those Jacobians integrate the sensitivity on the frozen grid
       (see `continue_cycles`): "stages" (default: the exact derivative of the discrete
-      flow map) or "rk4" (RK4 with the field's Jacobian at step ends and midpoints, a
-      third of the linearisations: coach-3d's branch 238 s instead of 320 s warm, but
-      train-2's stalled at a fold next to its branch point).
+      flow map), "rk4" or "rk4x2" (RK4 on the sensitivity, one or two steps in each grid
+      step: coach-3d's branch 238 s or 282 s instead of 320 s or 374 s warm, but train-2's
+      stalled with either at a fold next to its branch point).
     - `amplitude_thread`: integrate the hunting orbits' amplitudes on a second thread beside
       the run (see `continue_cycles`): "auto" where a second CPU is there, `True` or `False`.
     - `progress`: progress bars.

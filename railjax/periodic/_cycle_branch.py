@@ -1263,12 +1263,15 @@ def continue_cycles(
     - `variational_scheme`: how the coloured variational Jacobians integrate the
       sensitivity on the frozen grid (`CycleProblem.variational_scheme`): "stages"
       (default: the Jacobian flow's method at every stage, the exact derivative of the
-      discrete flow map) or "rk4" (the classical RK4 with the field's Jacobian at the
-      step ends and midpoints: two linearisations a step instead of six with Tsit5). On
-      coach-3d's strided grid "rk4" makes a Jacobian 2.3-2.6x cheaper and its whole
-      branch 238 s instead of 320 s warm, with the same `v_nlin` to 6e-9 m/s; but its
-      monodromy is 7x less accurate on smooth orbits, and train-2's run stalled with it
-      at its fold at 94.46 m/s, next to its branch point (benchmarks/README.md, "v25").
+      discrete flow map), "rk4" (the classical RK4 with the field's Jacobian at the step
+      ends and midpoints: two linearisations a step instead of six with Tsit5) or "rk4x2"
+      (two RK4 steps in each: four linearisations, 16x less truncation error). On
+      coach-3d's strided grid "rk4" makes a Jacobian 2.3-2.6x cheaper, "rk4x2" 1.5-1.8x
+      with a monodromy 2-2.5x more accurate than "stages"; coach-3d's whole branch took
+      238 s (rk4, on the VM of 12-24, against 320 s) and 282 s (rk4x2, on that of 12-25,
+      against 374 s) warm with the same `v_nlin` to 1e-9 m/s; but train-2's run stalled
+      with either at its fold at 94.46 m/s, next to its branch point, hence not the
+      default (benchmarks/README.md, "v25", "v26").
     - `amplitude_thread`: integrate the amplitude of each accepted orbit (the `amplitude` of
       the branch, one period of the orbit) on a second thread while the run goes on
       (`True`), or in the run's step (`False`); "auto" (default): `True` where the process

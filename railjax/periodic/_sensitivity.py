@@ -20,7 +20,8 @@ linearisation), so its error is that of the primal flow, O(TOL), as for `jacfwd`
 On a given step grid (a corrector's frozen one) `scheme="rk4"` integrates `Phi` instead
 by the classical fourth-order Runge-Kutta method on the same steps, with `J` at the step
 ends and midpoints only: two linearisations a step instead of six (Tsit5), at an
-`O(h^4)` error rather than the discrete map's exact derivative (`variational_flow`).
+`O(h^4)` error rather than the discrete map's exact derivative (`variational_flow`);
+`scheme="rk4x2"` takes two RK4 steps in each.
 """
 
 import warnings
@@ -248,7 +249,7 @@ def _y_norm(error):
     return optx.rms_norm(error[0])
 
 
-VARIATIONAL_SCHEMES = ("stages", "rk4")
+VARIATIONAL_SCHEMES = ("stages", "rk4", "rk4x2")
 
 
 def variational_flow(
@@ -286,6 +287,11 @@ def variational_flow(
       accurate as "stages" clear of the flanges (5e-6 relative at 70 m/s) and 3x more so
       in flange contact (3e-4 against 1e-3 at 150 m/s), where "stages" differentiates the
       contact's kinks (benchmarks/README.md, "v25").
+    - "rk4x2" (needs `grid`): the same with each step cut into two RK4 steps (`J` also at
+      the quarter points): four linearisations and eight products a step, 16x less
+      truncation error. On coach-3d's strided grid 1.5-1.8x faster than "stages" and its
+      monodromy 2.5x more accurate clear of the flanges (4.7e-6 against 1.2e-5 at 70
+      m/s), 2x in flange contact (benchmarks/README.md, "v26").
     """
     n = y0.shape[0]
     if sparsity.n != n:
@@ -293,10 +299,11 @@ def variational_flow(
                          f"has {n} components")
     if scheme not in VARIATIONAL_SCHEMES:
         raise ValueError(f"scheme must be one of {VARIATIONAL_SCHEMES}, got {scheme!r}")
-    if scheme == "rk4":
+    if scheme in ("rk4", "rk4x2"):
         if grid is None:
-            raise ValueError('scheme="rk4" integrates on a given step grid: pass grid')
-        return _variational_rk4(flow, f, y0, params, where, t1, sparsity, grid)
+            raise ValueError(f'scheme="{scheme}" integrates on a given step grid: pass grid')
+        return _variational_rk4(flow, f, y0, params, where, t1, sparsity, grid,
+                                substeps=2 if scheme == "rk4x2" else 1)
     seeds = jnp.asarray(sparsity.seeds(), dtype=y0.dtype)
     k = seeds.shape[0]
     p0 = where(params)
@@ -363,10 +370,11 @@ def _coloured_linearisations(f, params, where, sparsity, dtype):
     return lins
 
 
-def _variational_rk4(flow, f, y0, params, where, t1, sparsity, grid):
+def _variational_rk4(flow, f, y0, params, where, t1, sparsity, grid, substeps=1):
     """`variational_flow(scheme="rk4")`: `y` by `flow.solver` on `t1 * grid`, `Phi` by the
-    classical RK4 on the same steps with `J` at the step ends and the dense output's
-    midpoint. `J` at a step's end is the next step's start: two linearisations a step."""
+    classical RK4 on the same steps, each cut into `substeps` equal ones ("rk4x2": 2), with
+    `J` at their ends and midpoints (`y` there from the step's dense output). `J` at a
+    step's end is the next step's start: `2 substeps` linearisations a step."""
     n = y0.shape[0]
     dtype = y0.dtype
     solver = flow.solver
@@ -382,17 +390,20 @@ def _variational_rk4(flow, f, y0, params, where, t1, sparsity, grid):
     def step(i, carry):
         y, phi, jac, dfdp, state = carry
         ta, tb = times[i], times[i + 1]
-        h = tb - ta
         y1, _, dense, state, _ = solver.step(term, ta, tb, y, params, state, False)
-        y_mid = solver.interpolation_cls(t0=ta, t1=tb, **dense).evaluate(ta + 0.5 * h)
-        jac_mid, dfdp_mid = lins(ta + 0.5 * h, y_mid)
-        jac1, dfdp1 = lins(tb, y1)
-        k1 = rate(jac, dfdp, phi)
-        k2 = rate(jac_mid, dfdp_mid, phi + (0.5 * h) * k1)
-        k3 = rate(jac_mid, dfdp_mid, phi + (0.5 * h) * k2)
-        k4 = rate(jac1, dfdp1, phi + h * k3)
-        phi = phi + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        return y1, phi, jac1, dfdp1, state
+        interp = solver.interpolation_cls(t0=ta, t1=tb, **dense)
+        h = (tb - ta) / substeps
+        for j in range(substeps):
+            t_mid, t_end = ta + (j + 0.5) * h, ta + (j + 1) * h
+            jac_mid, dfdp_mid = lins(t_mid, interp.evaluate(t_mid))
+            jac1, dfdp1 = lins(t_end, y1 if j == substeps - 1 else interp.evaluate(t_end))
+            k1 = rate(jac, dfdp, phi)
+            k2 = rate(jac_mid, dfdp_mid, phi + (0.5 * h) * k1)
+            k3 = rate(jac_mid, dfdp_mid, phi + (0.5 * h) * k2)
+            k4 = rate(jac1, dfdp1, phi + h * k3)
+            phi = phi + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            jac, dfdp = jac1, dfdp1
+        return y1, phi, jac, dfdp, state
 
     jac0, dfdp0 = lins(times[0], y0)
     state0 = solver.init(term, times[0], times[1], y0, params)

@@ -153,8 +153,10 @@ class CycleProblem(AbstractContinuationProblem):
     - `variational_scheme`: how the variational Jacobians integrate the sensitivity on a
       step grid (a frozen one, or its strided Jacobian grid): "stages" (default: the
       Jacobian flow's method at every stage, the exact derivative of the discrete flow
-      map) or "rk4" (the classical RK4 with the field's Jacobian at the step ends and
-      midpoints: a third of the linearisations, `O(h^4)`; see `variational_flow`).
+      map), "rk4" (the classical RK4 with the field's Jacobian at the step ends and
+      midpoints: a third of the linearisations, `O(h^4)`) or "rk4x2" (two RK4 steps in
+      each: two thirds of the linearisations, 16x less truncation error); see
+      `variational_flow`.
       Without a grid (an adaptive Jacobian flow) the Jacobians take "stages".
     - `jacobian_stride`: with a frozen grid and the variational Jacobians, integrate the
       Jacobians on that grid with every `jacobian_stride`-th step end kept (a float: the
