@@ -1268,7 +1268,7 @@ def continue_cycles(
       (two RK4 steps in each: four linearisations, 16x less truncation error). On
       coach-3d's strided grid "rk4" makes a Jacobian 2.3-2.6x cheaper, "rk4x2" 1.5-1.8x
       with a monodromy 2-2.5x more accurate than "stages"; coach-3d's whole branch took
-      238 s (rk4, on the VM of 12-24, against 320 s) and 282 s (rk4x2, on that of 12-25,
+      238 s (rk4, on the VM of the v25 runs, against 320 s) and 282 s (rk4x2, v26 VM,
       against 374 s) warm with the same `v_nlin` to 1e-9 m/s; but train-2's run stalled
       with either at its fold at 94.46 m/s, next to its branch point, hence not the
       default (benchmarks/README.md, "v25", "v26").
