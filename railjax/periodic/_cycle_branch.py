@@ -966,6 +966,13 @@ def _hidden_fold(problem, raw, i, z, precision, result):
                              False, float(precision), result=result)
 
 
+def _step_bracket(raw, i, col):
+    """The bracket `((u, p, tau), (u, p, tau), g_a, g_b)` of branch points `i`, `i + 1` on
+    the test function `col` of `raw.tests`."""
+    return ((raw.u[i], raw.p[i], raw.tau[i]), (raw.u[i + 1], raw.p[i + 1], raw.tau[i + 1]),
+            float(raw.tests[i, col]), float(raw.tests[i + 1, col]))
+
+
 def _bracket_point(bracket):
     """`(u, p)` interpolated linearly in the test function between a bracket's ends."""
     (ua, pa, _), (ub, pb, _), ga, gb = bracket
@@ -1035,12 +1042,9 @@ def _critical_multiplier(mult):
 def _locate_fold_secant(problem, alg, raw, i, n, p_span, max_steps, strategy,
                         kind="fold", bracket=None):
     col = 0 if kind == "fold" else 1
-    if bracket is None:
-        bracket = ((raw.u[i], raw.p[i], raw.tau[i]), (raw.u[i + 1], raw.p[i + 1], raw.tau[i + 1]),
-                   raw.tests[i, col], raw.tests[i + 1, col])
-        refine = True
-    else:  # from a walk already: no second one
-        refine = False
+    refine = bracket is None  # a bracket from a walk already is not walked again
+    if refine:
+        bracket = _step_bracket(raw, i, col)
     st, ok, precision, _ = _fold_secant(problem, alg, *bracket, p_span, max_steps, strategy,
                                         col)
     if not ok and refine:
@@ -1109,9 +1113,7 @@ def _locate_one(problem, alg, raw, i, kind, newton, n, p_span, max_steps,
         col = 0 if kind == "fold" else 1
         walked = bracket is not None
         if not walked:
-            bracket = ((raw.u[i], raw.p[i], raw.tau[i]),
-                       (raw.u[i + 1], raw.p[i + 1], raw.tau[i + 1]),
-                       float(raw.tests[i, col]), float(raw.tests[i + 1, col]))
+            bracket = _step_bracket(raw, i, col)
         loc = _extended(problem, alg, kind, *bracket, newton, p_span, max_steps)
         ok = bool(loc.converged) and _inside(kind, float(loc.p), bracket)
         if not ok and not walked:

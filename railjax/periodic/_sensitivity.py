@@ -304,24 +304,14 @@ def variational_flow(
             raise ValueError(f'scheme="{scheme}" integrates on a given step grid: pass grid')
         return _variational_rk4(flow, f, y0, params, where, t1, sparsity, grid,
                                 substeps=2 if scheme == "rk4x2" else 1)
-    seeds = jnp.asarray(sparsity.seeds(), dtype=y0.dtype)
-    k = seeds.shape[0]
     p0 = where(params)
+    lins = _coloured_linearisations(f, where, sparsity, y0.dtype)
 
     def rhs(t, state, args):
         y, phi = state
         par, p = args
-
-        def g(z, q):
-            return f(t, z, eqx.tree_at(where, par, q))
-
-        dys = jnp.concatenate([seeds, jnp.zeros((1, n), y.dtype)])
-        dps = jnp.concatenate([jnp.zeros((k,), y.dtype), jnp.ones((1,), y.dtype)])
-        fy, lin = jax.vmap(lambda dy, dp: jax.jvp(g, (y, p), (dy, dp)), out_axes=(None, 0))(
-            dys, dps)
-        dphi = sparsity.matmul(lin[:k].T, phi)
-        dphi = dphi.at[:, n].add(lin[k])
-        return fy, dphi
+        fy, jac, dfdp = lins(t, y, par, p)
+        return fy, sparsity.matmul(jac, phi).at[:, n].add(dfdp)
 
     if grid is None:
         controller = flow.controller()
@@ -349,23 +339,23 @@ def variational_flow(
     return y1, phi[:, :n], phi[:, n]
 
 
-def _coloured_linearisations(f, params, where, sparsity, dtype):
-    """`(t, y) -> (J @ seeds().T, df/dp)` at `y`: the field's compressed Jacobian `(n, k)`
-    and its derivative in the parameter `(n,)`, from `k + 1` linearisations in one `vmap`."""
+def _coloured_linearisations(f, where, sparsity, dtype):
+    """`(t, y, params, p) -> (f, J @ seeds().T, df/dp)` at `y` and the parameter `p` (set
+    into `params` by `where`): the field, its compressed Jacobian `(n, k)` and its
+    derivative in the parameter `(n,)`, from `k + 1` linearisations in one `vmap`."""
     n = sparsity.n
     seeds = jnp.asarray(sparsity.seeds(), dtype=dtype)
     k = seeds.shape[0]
     dys = jnp.concatenate([seeds, jnp.zeros((1, n), dtype)])
     dps = jnp.concatenate([jnp.zeros((k,), dtype), jnp.ones((1,), dtype)])
-    p0 = where(params)
 
-    def lins(t, y):
+    def lins(t, y, params, p):
         def g(z, q):
             return f(t, z, eqx.tree_at(where, params, q))
 
-        _, lin = jax.vmap(lambda dy, dp: jax.jvp(g, (y, p0), (dy, dp)), out_axes=(None, 0))(
+        fy, lin = jax.vmap(lambda dy, dp: jax.jvp(g, (y, p), (dy, dp)), out_axes=(None, 0))(
             dys, dps)
-        return lin[:k].T, lin[k]
+        return fy, lin[:k].T, lin[k]
 
     return lins
 
@@ -382,7 +372,12 @@ def _variational_rk4(flow, f, y0, params, where, t1, sparsity, grid, substeps=1)
     t1 = jnp.asarray(t1, dtype=dtype)
     times = t1 * grid
     steps = jnp.sum(grid < 1.0)  # `times[steps]` is `t1`; the entries after it repeat it
-    lins = _coloured_linearisations(f, params, where, sparsity, dtype)
+    p0 = where(params)
+    field_lins = _coloured_linearisations(f, where, sparsity, dtype)
+
+    def lins(t, y):
+        _, jac, dfdp = field_lins(t, y, params, p0)
+        return jac, dfdp
 
     def rate(jac, dfdp, phi):
         return sparsity.matmul(jac, phi).at[:, n].add(dfdp)
