@@ -165,7 +165,21 @@ class CycleProblem(AbstractContinuationProblem):
       a smooth function of `(u, p)`. A method whose local error goes as `h^q` (`q` its
       order: 5 for Tsit5) has, on steps `r` times longer, the error of a tolerance `r^q`
       looser, so `continue_cycles` takes `r = (jacobian rtol / flow rtol)^(1 / q)`
-      (2.5 for the "auto" 100x).
+      (2.5 for the "auto" 100x). That holds where the fine steps are set by accuracy;
+      where they are set by a stiff mode (an explicit method's steps at the edge of its
+      stability region), steps `r` times longer leave the region and the strided map
+      amplifies that mode at every step, so `freeze` keeps the strided grid only where
+      its tangent map agrees with the fine one (`stride_tolerance`).
+    - `stride_tolerance`: how far the strided grid's tangent map may differ from the fine
+      grid's, relative, for `freeze` to keep it (default 1e-3). The test costs three
+      tangents of the flow: `v1 = M_s v0 / |M_s v0|` from a fixed random `v0`, then
+      `M_s v1` against `M v1` (`M_s`, `M`: the strided and the fine monodromy), so the
+      test vector carries the modes that the strided map does not damp. Train-2 near its
+      fold at 94.46 m/s: the fine Tsit5 steps are held at the stability limit by the
+      wheelsets' vertical contact modes (`lambda = -55 +- 1050i`, `h |lambda| = 1.02`), on
+      the strided grid they grow by 1.27 a step and the strided monodromy had six
+      multipliers of modulus 73 for the fine map's 0.96; the difference there is 1.0,
+      where it is 2e-6 to 1e-4 on the rest of the branch (benchmarks/README.md, "v27").
 
     `observe(u, p, jac_u)` returns `{"multipliers", "period", "amplitude"}`: the Floquet
     multipliers come from the monodromy block of `jac_u` (no extra integration); the amplitude
@@ -187,6 +201,7 @@ class CycleProblem(AbstractContinuationProblem):
     jacobian_sparsity: JacobianSparsity | None = eqx.field(default=None, static=True)
     frozen_grid: bool = eqx.field(default=False, static=True)
     jacobian_stride: float | None = eqx.field(default=None, static=True)
+    stride_tolerance: float = eqx.field(default=1e-3, static=True)
     variational_scheme: str = eqx.field(default="stages", static=True)
     grid: Array | None = None
     jacobian_grid: Array | None = None
@@ -195,6 +210,8 @@ class CycleProblem(AbstractContinuationProblem):
     on_jacobian_grid: bool = eqx.field(default=False, static=True)
 
     def __check_init__(self):
+        if not self.stride_tolerance > 0:
+            raise ValueError(f"stride_tolerance must be positive, got {self.stride_tolerance}")
         if self.variational_scheme not in VARIATIONAL_SCHEMES:
             raise ValueError(f"variational_scheme must be one of {VARIATIONAL_SCHEMES}, got "
                              f"{self.variational_scheme!r}")
@@ -213,16 +230,39 @@ class CycleProblem(AbstractContinuationProblem):
         it, except for a correction from a guess (`start`): its iterates may move far from
         the orbit the grid was made for, and the strided grid has no accuracy to spare
         (train-2's start from its Hopf point did not converge on it), so the Jacobians
-        take the whole grid there."""
+        take the whole grid there; and except where the strided grid's tangent map
+        differs from the whole grid's by more than `stride_tolerance`
+        (`strided_grid_agrees`)."""
         if not self.frozen_grid:
             return self
         grid = self.flow.step_grid(self.vector_field, u[:-1], self.params_at(p), u[-1])
         jac_grid = None
         if self.jacobian_stride is not None:
-            jac_grid = jnp.where(jnp.asarray(start, dtype=bool), grid,
-                                 coarser_grid(grid, self.jacobian_stride))
+            strided = coarser_grid(grid, self.jacobian_stride)
+            keep = self.strided_grid_agrees(u, p, grid, strided) & ~jnp.asarray(start, bool)
+            jac_grid = jnp.where(keep, strided, grid)
         return eqx.tree_at(lambda pr: (pr.grid, pr.jacobian_grid), self, (grid, jac_grid),
                            is_leaf=lambda x: x is None)
+
+    def strided_grid_agrees(self, u, p, grid, strided):
+        """Whether the flow's tangent map on the step grid `strided` agrees with that on
+        `grid` at `(u, p)`, to `stride_tolerance` relative (a boolean array; `False` if
+        either is not finite). See `stride_tolerance`."""
+        s = jax.lax.stop_gradient(u[:-1])
+        period = jax.lax.stop_gradient(u[-1])
+        par = jax.lax.stop_gradient(self.params_at(p))
+
+        def tangent(g, v):
+            return jax.jvp(lambda x: self.flow.flow_on_grid(self.vector_field, x, par,
+                                                           period, g), (s,), (v,))[1]
+
+        v0 = jax.random.normal(jax.random.key(0), s.shape, s.dtype)
+        v1 = tangent(strided, v0)
+        v1 = v1 / jnp.linalg.norm(v1)
+        on_strided, on_grid = tangent(strided, v1), tangent(grid, v1)
+        size = jnp.maximum(jnp.linalg.norm(on_strided), jnp.linalg.norm(on_grid))
+        gap = jnp.linalg.norm(on_strided - on_grid) / size
+        return gap <= self.stride_tolerance
 
     def residual_and_jacobian(self, u, p):
         if self.jacobian_sparsity is not None:
