@@ -124,6 +124,9 @@ def main():
             "jacobians": int(state.num_newton),
             "residuals": int(state.num_residual),
             "coarse_residuals": int(state.num_coarse),
+            # The point's multipliers (a rejected step keeps the last accepted point's).
+            "max_abs_multiplier": float(np.max(np.abs(np.asarray(
+                state.observed["multipliers"])))),
         })
 
     jacobian_flow = None if args.jacobian_flow == "same" else "auto"
@@ -184,6 +187,8 @@ def main():
         "residuals_per_accepted_step": float(resid[1:][acc[1:]].mean()),
         "jacobians_total": int(jac.sum()), "residuals_total": int(resid.sum()),
         "coarse_residuals_total": int(sum(r["coarse_residuals"] for r in steps)),
+        "max_abs_multiplier": max((r["max_abs_multiplier"] for r in steps[1:]
+                                   if r["accepted"]), default=None),
         "after_last_step_s": total - t_last,
         "loadavg_start": load0, "loadavg_end": os.getloadavg(),
         "kernel_store": store,

@@ -1261,7 +1261,12 @@ def continue_cycles(
       Jacobian's time, benchmarks/README.md "v19"). The default corrector then iterates
       on the residual on that coarse grid first (`Chord(coarse=True)`: half the cost of a
       fine residual there) and corrects to the fine one in one or two iterations, the
-      points keeping `flow`'s accuracy.
+      points keeping `flow`'s accuracy. A step whose strided grid's tangent map differs
+      from the fine grid's (a stiff mode that holds the fine steps at the edge of the
+      solver's stability region and grows on steps 2.5x longer: train-2 at its fold at
+      94.46 m/s, where its multipliers had been spurious, up to 172.6) takes the whole
+      grid instead (`CycleProblem.stride_tolerance`; the test costs three tangents of the
+      flow a step, benchmarks/README.md "v27").
     - `variational_scheme`: how the coloured variational Jacobians integrate the
       sensitivity on the frozen grid (`CycleProblem.variational_scheme`): "stages"
       (default: the Jacobian flow's method at every stage, the exact derivative of the

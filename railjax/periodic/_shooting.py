@@ -171,15 +171,18 @@ class CycleProblem(AbstractContinuationProblem):
       amplifies that mode at every step, so `freeze` keeps the strided grid only where
       its tangent map agrees with the fine one (`stride_tolerance`).
     - `stride_tolerance`: how far the strided grid's tangent map may differ from the fine
-      grid's, relative, for `freeze` to keep it (default 1e-3). The test costs three
+      grid's, relative, for `freeze` to keep it (default 0.03). The test costs three
       tangents of the flow: `v1 = M_s v0 / |M_s v0|` from a fixed random `v0`, then
       `M_s v1` against `M v1` (`M_s`, `M`: the strided and the fine monodromy), so the
-      test vector carries the modes that the strided map does not damp. Train-2 near its
-      fold at 94.46 m/s: the fine Tsit5 steps are held at the stability limit by the
-      wheelsets' vertical contact modes (`lambda = -55 +- 1050i`, `h |lambda| = 1.02`), on
-      the strided grid they grow by 1.27 a step and the strided monodromy had six
-      multipliers of modulus 73 for the fine map's 0.96; the difference there is 1.0,
-      where it is 2e-6 to 1e-4 on the rest of the branch (benchmarks/README.md, "v27").
+      test vector carries the modes that the strided map does not damp, a spurious one
+      among them with a weight near its modulus. Train-2 near its fold at 94.46 m/s: the
+      fine Tsit5 steps are held at the stability limit by the wheelsets' vertical contact
+      modes (`lambda = -55 +- 1050i`, `h |lambda| = 1.02`), on the strided grid these
+      grow by 1.27 a step and the strided monodromy had six multipliers of modulus 73
+      where the fine map's largest is 1.003; the difference is 0.9-1.0 there. Where the
+      strided grid is stable it is its truncation error: 2e-6 to 1e-4 on train-2's
+      branch below 94.3 m/s, up to 3e-3 on coach-3d's in flange contact
+      (benchmarks/README.md, "v27").
 
     `observe(u, p, jac_u)` returns `{"multipliers", "period", "amplitude"}`: the Floquet
     multipliers come from the monodromy block of `jac_u` (no extra integration); the amplitude
@@ -201,7 +204,7 @@ class CycleProblem(AbstractContinuationProblem):
     jacobian_sparsity: JacobianSparsity | None = eqx.field(default=None, static=True)
     frozen_grid: bool = eqx.field(default=False, static=True)
     jacobian_stride: float | None = eqx.field(default=None, static=True)
-    stride_tolerance: float = eqx.field(default=1e-3, static=True)
+    stride_tolerance: float = eqx.field(default=3e-2, static=True)
     variational_scheme: str = eqx.field(default="stages", static=True)
     grid: Array | None = None
     jacobian_grid: Array | None = None
