@@ -1277,8 +1277,9 @@ def continue_cycles(
       with a monodromy 2-2.5x more accurate than "stages"; coach-3d's whole branch took
       238 s (rk4, on the VM of the v25 runs, against 320 s) and 282 s (rk4x2, v26 VM,
       against 374 s) warm with the same `v_nlin` to 1e-9 m/s; but train-2's run stalled
-      with either at its fold at 94.46 m/s, next to its branch point, hence not the
-      default (benchmarks/README.md, "v25", "v26").
+      with either at its fold at 94.46 m/s, next to its branch point (v26: the strided
+      grid was unstable there; with its check, v27, rk4x2 passes), and neither is the
+      default yet (benchmarks/README.md, "v25", "v26", "v27").
     - `amplitude_thread`: integrate the amplitude of each accepted orbit (the `amplitude` of
       the branch, one period of the orbit) on a second thread while the run goes on
       (`True`), or in the run's step (`False`); "auto" (default): `True` where the process
