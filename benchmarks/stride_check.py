@@ -76,19 +76,8 @@ def main():
     residual = eqx.filter_jit(lambda pb, u, p: pb.residual(u, p))
     agrees = eqx.filter_jit(lambda pb, u, p, g, s: pb.strided_grid_agrees(u, p, g, s))
 
-    @eqx.filter_jit
-    def gap(pb, u, p, r):
-        s, period, par = u[:-1], u[-1], pb.params_at(p)
-        strided = coarser_grid(pb.grid, r)
-
-        def tangent(g, v):
-            return jax.jvp(lambda x: pb.flow.flow_on_grid(pb.vector_field, x, par, period, g),
-                           (s,), (v,))[1]
-
-        v1 = tangent(strided, jax.random.normal(jax.random.key(0), s.shape, s.dtype))
-        v1 = v1 / jnp.linalg.norm(v1)
-        a, b = tangent(strided, v1), tangent(pb.grid, v1)
-        return jnp.linalg.norm(a - b) / jnp.maximum(jnp.linalg.norm(a), jnp.linalg.norm(b))
+    gap = eqx.filter_jit(lambda pb, u, p, r: pb.strided_grid_gap(u, p, pb.grid,
+                                                                 coarser_grid(pb.grid, r)))
 
     def moduli(jac):
         mu = np.abs(np.linalg.eigvals(np.asarray(jac)[:n, :n] + np.eye(n)))

@@ -202,7 +202,8 @@ def critical_speeds(
       (see `continue_cycles`): "stages" (default: the exact derivative of the discrete
       flow map), "rk4" or "rk4x2" (RK4 on the sensitivity, one or two steps in each grid
       step: coach-3d's branch 238 s or 282 s instead of 320 s or 374 s warm, but train-2's
-      stalled with either at a fold next to its branch point).
+      stalled with either at a fold next to its branch point until the strided Jacobian
+      grid was checked, v27; rk4x2 passes it now).
     - `amplitude_thread`: integrate the hunting orbits' amplitudes on a second thread beside
       the run (see `continue_cycles`): "auto" where a second CPU is there, `True` or `False`.
     - `progress`: progress bars.

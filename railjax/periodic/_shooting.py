@@ -251,6 +251,12 @@ class CycleProblem(AbstractContinuationProblem):
         """Whether the flow's tangent map on the step grid `strided` agrees with that on
         `grid` at `(u, p)`, to `stride_tolerance` relative (a boolean array; `False` if
         either is not finite). See `stride_tolerance`."""
+        return self.strided_grid_gap(u, p, grid, strided) <= self.stride_tolerance
+
+    def strided_grid_gap(self, u, p, grid, strided):
+        """`|M_s v1 - M v1| / max(|M_s v1|, |M v1|)`, `v1 = M_s v0 / |M_s v0|`: the
+        relative difference of the tangent maps `M_s` on `strided` and `M` on `grid`
+        that `strided_grid_agrees` compares with `stride_tolerance`."""
         s = jax.lax.stop_gradient(u[:-1])
         period = jax.lax.stop_gradient(u[-1])
         par = jax.lax.stop_gradient(self.params_at(p))
@@ -264,8 +270,7 @@ class CycleProblem(AbstractContinuationProblem):
         v1 = v1 / jnp.linalg.norm(v1)
         on_strided, on_grid = tangent(strided, v1), tangent(grid, v1)
         size = jnp.maximum(jnp.linalg.norm(on_strided), jnp.linalg.norm(on_grid))
-        gap = jnp.linalg.norm(on_strided - on_grid) / size
-        return gap <= self.stride_tolerance
+        return jnp.linalg.norm(on_strided - on_grid) / size
 
     def residual_and_jacobian(self, u, p):
         if self.jacobian_sparsity is not None:
